@@ -1,0 +1,178 @@
+"""The task table and `make_env`.
+
+Each row names a task, the class that builds it (imported only when the task is built, so listing
+tasks or running symbolic cheetah never imports Meta-World, pybullet or robosuite) and the text
+shown by `python -m pixel_fans.envs`. `gym:ID` builds any gymnasium env with a Box observation in
+symbolic mode (see `gym_task.py`).
+"""
+
+from __future__ import annotations
+
+import difflib
+import importlib
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+
+from pixel_fans.envs.spec import EnvSpec
+
+GYM_PREFIX = "gym:"
+
+
+class UnknownTask(ValueError):
+    """The task name is not in the registry."""
+
+
+class MissingSuite(ImportError):
+    """The simulator suite of a task is not installed."""
+
+
+@dataclass(frozen=True)
+class TaskEntry:
+    """One row of the task table."""
+
+    name: str
+    """Registry name, e.g. `half_cheetah_wind_aep`."""
+    builder: str
+    """`module:Class` of the env, relative to `pixel_fans.envs`."""
+    change: str
+    """What changes (the change factor, and whether it acts on dynamics D, reward R or agent A)."""
+    schedule: str
+    """The schedule formula of appendix C (or the project's choice, documented in the module)."""
+    episode_length: int
+    """Steps per episode."""
+    pixels_default: bool
+    """Whether the paper runs this task from pixels (only Sawyer-Peg)."""
+    requires: str
+    """The pip distribution the suite needs (named in the error when it is missing)."""
+    kwargs: dict[str, Any] = field(default_factory=dict)
+    """Extra constructor arguments (the variant of a shared env class)."""
+
+
+def _cheetah(name: str, variant: str, change: str, schedule: str) -> TaskEntry:
+    return TaskEntry(name, "cheetah:HalfCheetahTask", change, schedule, 50, False,
+                     "gymnasium[mujoco]", {"variant": variant})
+
+
+def _minitaur(name: str, variant: str, change: str, schedule: str) -> TaskEntry:
+    return TaskEntry(name, "minitaur:MinitaurTask", change, schedule, 100, False, "pybullet",
+                     {"variant": variant})
+
+
+TASKS: dict[str, TaskEntry] = {
+    entry.name: entry
+    for entry in (
+        TaskEntry("sawyer_peg", "sawyer:SawyerPegTask", "goal (box) position (R)",
+                  "per episode, one of 4 bands (C.2, mapped; see envs/sawyer.py); "
+                  "r = 1(|peg - goal| <= 0.05)", 40, True, "metaworld"),
+        TaskEntry("sawyer_reach", "sawyer:SawyerReachTask", "goal position (R)",
+                  "s^g_i = centre + [0.1|cos(0.2i)|, 0.1 sin(0.5i), 0.2]; r = -|hand - goal|",
+                  150, False, "metaworld"),
+        _cheetah("half_cheetah_wind_cont", "wind_cont", "wind force (D), continuous",
+                 "f_w = 10 + 10 sin(0.005 t)"),
+        _cheetah("half_cheetah_wind_aep", "wind_aep", "wind force (D), across episodes",
+                 "f_w = 10 + 10 sin(0.5 i)"),
+        _cheetah("half_cheetah_wind_aep_damping", "wind_aep_damping",
+                 "wind force (D), across episodes", "f_w = 10 + 3 * 1.01^(-ceil(i/10)) sin(0.5 i)"),
+        _cheetah("half_cheetah_wind_aep_linear", "wind_aep_linear",
+                 "wind force (D), across episodes", "f_w = 5 + 0.02 |i - 1500|"),
+        _cheetah("half_cheetah_wind_wep", "wind_wep", "wind force (D), within episodes",
+                 "f_w = 10 + 10 sin(0.4 floor(t/10))"),
+        _cheetah("half_cheetah_joint_aep", "joint_aep", "disabled joint (A), across episodes",
+                 "one actuator chosen uniformly at each episode is zeroed"),
+        _cheetah("half_cheetah_speed_aep", "speed_aep", "target speed (R), across episodes",
+                 "v_g = 1.5 + 1.5 sin(0.2 i)"),
+        _cheetah("half_cheetah_wind_speed_aep", "wind_speed_aep",
+                 "wind force (D) + target speed (R), across episodes",
+                 "f_w = 10 + 10 sin(w i), v_g = 1.5 + 1.5 sin(w i), w = degree (0.5)"),
+        _minitaur("minitaur_mass_cont", "mass_cont", "mass (D), continuous",
+                  "m_t = 1.0 + 0.75 sin(0.005 t)"),
+        _minitaur("minitaur_mass_wep", "mass_wep", "mass (D), within episodes",
+                  "m_t = 1.0 + 0.75 sin(0.3 floor(t/20))"),
+        _minitaur("minitaur_mass_speed_aep", "mass_speed_aep",
+                  "mass (D) + target speed (R), across episodes",
+                  "m_i = 1.0 + 0.5 sin(0.5 i), s_v = 0.3 + 0.2 sin(0.5 i)"),
+        TaskEntry("robosuite_lift_mass", "robosuite_tasks:RobosuiteLiftTask",
+                  "cube mass (D), across episodes", "m_i = m_0 (1 + 0.5 sin(0.5 i))", 100, False,
+                  "robosuite"),
+        TaskEntry("synthetic_fnmdp", "synthetic:SyntheticFNMDP",
+                  "θ^s (D) and θ^r (R), across episodes, known graph",
+                  "θ^s_i = sin(0.5 i), θ^r_i = cos(0.3 i)", 50, False, "pixel_fans"),
+    )
+}
+
+
+def task_names() -> list[str]:
+    """Every registered task, in table order."""
+    return list(TASKS)
+
+
+def get_task(name: str) -> TaskEntry:
+    """The table row of `name`, or `UnknownTask` naming the closest known tasks."""
+    if name in TASKS:
+        return TASKS[name]
+    close = difflib.get_close_matches(name, TASKS, n=3, cutoff=0.4)
+    hint = f"; did you mean {', '.join(close)}?" if close else ""
+    raise UnknownTask(
+        f"unknown task {name!r}{hint} (`python -m pixel_fans.envs` lists them; "
+        f"or use {GYM_PREFIX}ID for a gymnasium env)"
+    )
+
+
+def _import_builder(entry: TaskEntry) -> type:
+    module_name, class_name = entry.builder.split(":")
+    try:
+        module = importlib.import_module(f"pixel_fans.envs.{module_name}")
+    except ModuleNotFoundError as error:
+        if error.name and error.name.startswith("pixel_fans"):
+            raise
+        raise MissingSuite(
+            f"task {entry.name!r} needs {entry.requires} ({error}); "
+            f"install it with `bash scripts/setup.sh` or `pip install {entry.requires}`"
+        ) from error
+    builder: type = getattr(module, class_name)
+    return builder
+
+
+def make_env(
+    task: str,
+    *,
+    pixels: bool = False,
+    image_size: int = 64,
+    frame_stack: int = 4,
+    camera: str | None = None,
+    seed: int | None = None,
+    fast_render: bool = True,
+    **task_kwargs: Any,
+) -> tuple[gym.Env, EnvSpec]:
+    """Build `task` and return it with its `EnvSpec`.
+
+    pixels: observations are uint8 `(frame_stack, image_size, image_size, 3)`, newest frame last;
+        otherwise the symbolic state. camera: the task's camera name (None: its default).
+    seed: used by the env's first `reset()` when that gets no seed of its own.
+    fast_render: no shadows, reflections or multisampling (False: the model's own look).
+    task_kwargs: task options, e.g. `degree=0.3` for `half_cheetah_wind_speed_aep`.
+    """
+    if task.startswith(GYM_PREFIX):
+        from pixel_fans.envs.gym_task import make_gym_task
+
+        if pixels:
+            raise ValueError(f"{task}: gym: tasks are symbolic only; drop --pixels")
+        return make_gym_task(task, seed=seed, **task_kwargs)
+    entry = get_task(task)
+    if image_size < 1 or frame_stack < 1:
+        raise ValueError(
+            f"image_size and frame_stack must be >= 1, got {image_size} and {frame_stack}"
+        )
+    builder = _import_builder(entry)
+    env = builder(
+        pixels=pixels,
+        image_size=image_size,
+        frame_stack=frame_stack,
+        camera=camera,
+        fast_render=fast_render,
+        **{**entry.kwargs, **task_kwargs},
+    )
+    env.initial_seed = seed
+    return env, env.make_spec(task)

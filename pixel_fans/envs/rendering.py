@@ -1,0 +1,143 @@
+"""Off-screen rendering: choosing a GL backend and a fast MuJoCo camera per env.
+
+`MUJOCO_GL` is read once, when `mujoco` is first imported, so `select_gl_backend` runs when
+`pixel_fans.envs` is imported, before any suite imports MuJoCo. It only sets the variable where the
+user left it unset. Each env owns its `mujoco.Renderer` (its own GL context, made current before
+every render), so several live envs render their own scenes and closing one does not blank the
+others (Meta-World issue #448 comes from envs sharing gymnasium's renderer).
+"""
+
+from __future__ import annotations
+
+import atexit
+import ctypes
+import ctypes.util
+import os
+import sys
+import weakref
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    import mujoco
+
+# Backend -> (shared library to look for, Debian package that provides it).
+GL_BACKENDS: dict[str, tuple[str, str]] = {
+    "egl": ("EGL", "libegl1 (with libgl1-mesa-dri for software rendering)"),
+    "osmesa": ("OSMesa", "libosmesa6"),
+}
+
+
+# Cameras still open at interpreter exit are closed by `_close_all` while EGL is still up; left
+# to garbage collection they print an EGLError during teardown.
+_LIVE_CAMERAS: weakref.WeakSet[MujocoCamera] = weakref.WeakSet()
+
+
+class RenderingUnavailable(RuntimeError):
+    """No off-screen GL backend works on this machine."""
+
+
+def _library_loads(name: str) -> bool:
+    path = ctypes.util.find_library(name)
+    if path is None:
+        return False
+    try:
+        ctypes.CDLL(path)
+    except OSError:
+        return False
+    return True
+
+
+def select_gl_backend() -> str | None:
+    """Set `MUJOCO_GL` (and PyOpenGL's platform) to egl, else osmesa, unless the user set it.
+
+    Returns the backend in force, or None when no backend library is present (rendering then
+    fails with `RenderingUnavailable`; symbolic tasks still run).
+    """
+    chosen = os.environ.get("MUJOCO_GL")
+    if chosen:
+        return chosen.lower()
+    if "mujoco" in sys.modules:
+        return None  # too late to choose: MuJoCo already read the variable
+    for backend, (library, _package) in GL_BACKENDS.items():
+        if _library_loads(library):
+            os.environ["MUJOCO_GL"] = backend
+            os.environ.setdefault("PYOPENGL_PLATFORM", backend)
+            return backend
+    return None
+
+
+def _unavailable_message(error: Exception) -> str:
+    backend = os.environ.get("MUJOCO_GL", "none found")
+    packages = " or ".join(package for _lib, package in GL_BACKENDS.values())
+    return (
+        f"off-screen rendering failed with MUJOCO_GL={backend} ({error}); "
+        f"install {packages} (apt-get install -y libegl1 libgl1-mesa-dri libosmesa6), "
+        "or set MUJOCO_GL=egl|osmesa to a backend that works, or use --symbolic"
+    )
+
+
+class MujocoCamera:
+    """One env's off-screen camera on a MuJoCo model: uint8 (H, W, 3) frames.
+
+    `fast` turns off shadows, reflections and multisampling, which dominate the cost of software
+    GL (ENVIRONMENT.md: 10-12 → 110-150 renders/s on Meta-World at 64 px); `fast=False` keeps the
+    model's own look. `flip` rotates the picture by 180° for cameras mounted upside down
+    (Meta-World's corner cameras).
+    """
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        image_size: int,
+        camera: str | int,
+        *,
+        fast: bool = True,
+        flip: bool = False,
+    ) -> None:
+        import mujoco
+
+        if image_size < 1:
+            raise ValueError(f"image_size must be positive, got {image_size}")
+        self.image_size = image_size
+        self.camera = camera
+        self.flip = flip
+        if fast:
+            model.vis.quality.offsamples = 0
+            model.vis.quality.shadowsize = 0
+        model.vis.global_.offwidth = max(model.vis.global_.offwidth, image_size)
+        model.vis.global_.offheight = max(model.vis.global_.offheight, image_size)
+        try:
+            self._renderer = mujoco.Renderer(model, height=image_size, width=image_size)
+        except Exception as error:  # the GL stack raises several unrelated types here
+            raise RenderingUnavailable(_unavailable_message(error)) from error
+        if fast:
+            self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
+            self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0
+        if not _LIVE_CAMERAS:
+            # Registered after MuJoCo's own EGL exit hook, so it runs before that one terminates
+            # the display (atexit runs hooks last-in, first-out).
+            atexit.unregister(_close_all)
+            atexit.register(_close_all)
+        _LIVE_CAMERAS.add(self)
+
+    def render(self, data: mujoco.MjData) -> np.ndarray:
+        """The current scene as a uint8 (H, W, 3) array."""
+        self._renderer.update_scene(data, camera=self.camera)
+        frame = self._renderer.render()
+        if self.flip:
+            frame = frame[::-1, ::-1]
+        return np.ascontiguousarray(frame, dtype=np.uint8)
+
+    def close(self) -> None:
+        """Free the GL context (idempotent); an unclosed one prints an EGLError at exit."""
+        renderer = getattr(self, "_renderer", None)
+        if renderer is not None:
+            renderer.close()
+            self._renderer = None
+
+
+def _close_all() -> None:
+    for camera in list(_LIVE_CAMERAS):
+        camera.close()

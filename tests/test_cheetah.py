@@ -1,0 +1,157 @@
+"""Half-Cheetah tasks on the real MuJoCo simulator, and the base env's contract through them."""
+
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from pixel_fans.envs import make_env
+from pixel_fans.envs import schedules as sch
+
+CHEETAH_TASKS = [
+    "half_cheetah_wind_cont",
+    "half_cheetah_wind_aep",
+    "half_cheetah_wind_aep_damping",
+    "half_cheetah_wind_aep_linear",
+    "half_cheetah_wind_wep",
+    "half_cheetah_joint_aep",
+    "half_cheetah_speed_aep",
+    "half_cheetah_wind_speed_aep",
+]
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+@pytest.mark.parametrize("task", CHEETAH_TASKS)
+@pytest.mark.parametrize("pixels", [False, True])
+def test_env_checker_passes(task: str, pixels: bool) -> None:
+    env, spec = make_env(task, pixels=pixels, image_size=32, frame_stack=2, seed=0)
+    check_env(env, skip_render_check=False)
+    assert spec.obs_shape == ((2, 32, 32, 3) if pixels else (17,))
+    env.close()
+
+
+def _factor_times(env, episodes: int, steps: int) -> list[tuple[int, dict]]:
+    """`(t, info)` pairs, t the global step whose factor the info should report.
+
+    After reset that is the step about to run; after a step, the one that just ran (t - 1).
+    """
+    pairs = []
+    for _ in range(episodes):
+        _, info = env.reset()
+        pairs.append((info["global_step"], info))
+        for _ in range(steps):
+            *_, info = env.step(np.zeros(6))
+            pairs.append((info["global_step"] - 1, info))
+    return pairs
+
+
+def test_across_episode_theta_follows_schedule_and_seed_restarts_it() -> None:
+    env, _ = make_env("half_cheetah_wind_aep")
+    env.reset(seed=5)
+    winds = [env.reset()[1]["theta"]["wind"] for _ in range(6)]
+    assert winds == pytest.approx([sch.wind_across_sine(i) for i in range(1, 7)])
+    assert env.reset(seed=5)[1]["theta"]["wind"] == pytest.approx(sch.wind_across_sine(0))
+    *_, info = env.step(np.zeros(6))
+    assert info["theta"]["wind"] == pytest.approx(sch.wind_across_sine(0))
+
+
+def test_within_and_continuous_use_the_global_step() -> None:
+    env, _ = make_env("half_cheetah_wind_wep", seed=0)
+    pairs = _factor_times(env, episodes=2, steps=50)
+    assert {round(info["theta"]["wind"], 6) for _, info in pairs} == {
+        round(sch.wind_within(t), 6) for t in range(0, 100, 10)
+    }
+    for t, info in pairs:
+        assert info["theta"]["wind"] == pytest.approx(sch.wind_within(t))
+    env, _ = make_env("half_cheetah_wind_cont", seed=0)
+    pairs = _factor_times(env, episodes=2, steps=50)
+    assert pairs[-1][1]["global_step"] == 100
+    for t, info in pairs:
+        assert info["theta"]["wind"] == pytest.approx(sch.wind_continuous(t))
+
+
+def test_wind_and_speed_degree_is_settable() -> None:
+    env, _ = make_env("half_cheetah_wind_speed_aep", degree=0.3, seed=0)
+    env.reset()
+    theta = env.reset()[1]["theta"]
+    assert theta == pytest.approx(
+        {"wind": 10 + 10 * np.sin(0.3), "target_speed": 1.5 + 1.5 * np.sin(0.3)}
+    )
+
+
+def test_target_speed_enters_the_reward() -> None:
+    env, _ = make_env("half_cheetah_speed_aep", seed=0)
+    env.reset()
+    _, reward, _, _, info = env.step(np.zeros(6))
+    assert reward == pytest.approx(-abs(info["x_velocity"] - info["theta"]["target_speed"]))
+
+
+def test_wind_moves_the_cheetah() -> None:
+    def displacement(task: str) -> tuple[float, np.ndarray]:
+        env, _ = make_env(task, seed=1)
+        first, _ = env.reset()
+        for _ in range(40):
+            env.step(np.zeros(6))
+        return float(env.unwrapped.data.qpos[0]), first
+
+    windy, windy_start = displacement("half_cheetah_wind_aep_linear")  # f_w(0) = 35 N
+    calm, calm_start = displacement("half_cheetah_speed_aep")  # no wind
+    assert np.array_equal(windy_start, calm_start)  # one seed, one initial state
+    assert windy < calm - 0.3  # pushed back by the head wind
+
+
+def test_disabled_joint_gets_zero_actuation() -> None:
+    env, _ = make_env("half_cheetah_joint_aep", seed=2)
+    seen = set()
+    for _ in range(12):
+        _, info = env.reset()
+        joint = int(info["theta"]["disabled_joint"])
+        seen.add(joint)
+        *_, info = env.step(np.ones(6))
+        ctrl = env.unwrapped.data.ctrl
+        assert ctrl[joint] == 0.0 and np.all(np.delete(ctrl, joint) == 1.0)
+    assert len(seen) > 1  # drawn per episode
+
+
+def test_state_dict_round_trip_continues_the_process() -> None:
+    env, _ = make_env("half_cheetah_joint_aep", seed=4)
+    env.reset()
+    env.step(np.zeros(6))
+    state = env.unwrapped.state_dict()
+    expected = [env.reset()[1]["theta"] for _ in range(5)]
+    restored, _ = make_env("half_cheetah_joint_aep", seed=99)
+    restored.unwrapped.load_state_dict(state)
+    assert [restored.reset()[1]["theta"] for _ in range(5)] == expected
+
+
+def test_frames_uint8_stacked_newest_last_not_blank() -> None:
+    env, _ = make_env("half_cheetah_wind_aep", pixels=True, image_size=24, frame_stack=3, seed=0)
+    obs, _ = env.reset()
+    assert obs.shape == (3, 24, 24, 3) and obs.dtype == np.uint8
+    assert np.array_equal(obs[0], obs[2])  # the first frame fills the stack
+    previous = obs
+    rng = np.random.default_rng(0)
+    for _ in range(4):
+        obs, *_ = env.step(rng.uniform(-1, 1, 6))
+        assert np.array_equal(obs[:-1], previous[1:])  # shifted by one
+        assert np.array_equal(obs[-1], env.render())  # newest last
+        previous = obs
+    assert obs[-1].std() > 5 and not np.array_equal(obs[-1], obs[0])
+    env.close()
+
+
+def test_two_live_envs_render_their_own_scenes() -> None:
+    first, _ = make_env("half_cheetah_wind_aep", pixels=True, image_size=32, seed=0)
+    second, _ = make_env("half_cheetah_wind_aep", pixels=True, image_size=32, seed=1)
+    first.reset(), second.reset()
+    for _ in range(15):
+        first.step(np.ones(6))
+        second.step(-np.ones(6))
+    a, b = first.render(), second.render()
+    assert not np.array_equal(a, b)
+    # Re-rendering one does not disturb the other, and closing one leaves the other drawing.
+    assert np.array_equal(first.render(), a)
+    third, _ = make_env("half_cheetah_wind_aep", pixels=True, image_size=32, seed=2)
+    third.reset()
+    third.close()
+    assert np.array_equal(second.render(), b) and b.std() > 5
+    first.close(), second.close()

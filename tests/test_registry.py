@@ -1,0 +1,45 @@
+"""The task table, `python -m pixel_fans.envs`, and errors for unknown or unusable tasks."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from pixel_fans.envs import TASKS, UnknownTask, make_env
+
+PAPER_TASKS = [
+    "sawyer_peg", "sawyer_reach", "half_cheetah_wind_cont", "half_cheetah_wind_aep",
+    "half_cheetah_wind_aep_damping", "half_cheetah_wind_aep_linear", "half_cheetah_wind_wep",
+    "half_cheetah_joint_aep", "half_cheetah_speed_aep", "half_cheetah_wind_speed_aep",
+    "minitaur_mass_cont", "minitaur_mass_wep", "minitaur_mass_speed_aep",
+]
+
+
+def test_listing_names_every_task() -> None:
+    out = subprocess.run([sys.executable, "-m", "pixel_fans.envs"], capture_output=True,
+                         text=True, check=True).stdout
+    for name in [*PAPER_TASKS, "synthetic_fnmdp"]:
+        assert name in out
+    assert any(name.startswith("robosuite_") for name in TASKS)
+    assert "robosuite_" in out
+
+
+def test_unknown_task_names_the_closest() -> None:
+    with pytest.raises(UnknownTask, match="did you mean sawyer_peg"):
+        make_env("sawyer_pge")
+
+
+def test_gym_task_symbolic_only_and_box_only() -> None:
+    env, spec = make_env("gym:Pendulum-v1", seed=3)
+    obs, info = env.reset()
+    assert obs.dtype == np.float32 and obs.shape == spec.obs_shape == (3,)
+    assert info["theta"] == {} and spec.episode_length == 200 and spec.action_dim == 1
+    again, _ = make_env("gym:Pendulum-v1", seed=3)
+    assert np.array_equal(again.reset()[0], obs)
+    with pytest.raises(ValueError, match="not a Box"):
+        make_env("gym:CartPole-v1")
+    with pytest.raises(ValueError, match="doesn't exist"):
+        make_env("gym:NoSuchEnv-v0")
+    with pytest.raises(ValueError, match="symbolic only"):
+        make_env("gym:Pendulum-v1", pixels=True)
