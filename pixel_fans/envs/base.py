@@ -25,6 +25,7 @@ from typing import Any, ClassVar, SupportsFloat
 import gymnasium as gym
 import numpy as np
 
+from pixel_fans.envs.rendering import MujocoScene
 from pixel_fans.envs.schedules import FactorSchedule, restore_rng, rng_state
 from pixel_fans.envs.spec import EnvSpec
 
@@ -111,6 +112,10 @@ class NonStationaryEnv(gym.Env[np.ndarray, np.ndarray], abc.ABC):
     @abc.abstractmethod
     def _render_frame(self, image_size: int) -> np.ndarray:
         """The current scene as uint8 `(image_size, image_size, 3)`."""
+
+    def mujoco_scene(self) -> MujocoScene | None:
+        """The MuJoCo model behind the env, for the bare-MuJoCo benchmark (None: not MuJoCo)."""
+        return None
 
     def _task_info(self) -> dict[str, Any]:
         """Extra info after reset (e.g. `goal`); default none."""

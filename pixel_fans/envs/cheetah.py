@@ -36,7 +36,7 @@ import numpy as np
 
 from pixel_fans.envs import schedules as sch
 from pixel_fans.envs.base import NonStationaryEnv
-from pixel_fans.envs.rendering import MujocoCamera
+from pixel_fans.envs.rendering import MujocoCamera, MujocoScene
 
 MODEL_PATH = os.path.join(os.path.dirname(gym.__file__), "envs", "mujoco", "assets",
                           "half_cheetah.xml")
@@ -170,6 +170,9 @@ class HalfCheetahTask(NonStationaryEnv):
             self._cameras[image_size] = MujocoCamera(self.model, image_size, self._camera_name,
                                                      fast=self._fast_render)
         return self._cameras[image_size].render(self.data)
+
+    def mujoco_scene(self) -> MujocoScene:
+        return MujocoScene(self.model, FRAME_SKIP, self._camera_name)
 
     def close(self) -> None:
         for camera in self._cameras.values():

@@ -9,7 +9,9 @@ symbolic mode (see `gym_task.py`).
 from __future__ import annotations
 
 import difflib
+import functools
 import importlib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -133,6 +135,15 @@ def _import_builder(entry: TaskEntry) -> type:
         ) from error
     builder: type = getattr(module, class_name)
     return builder
+
+
+def env_factory(task: str, **kwargs: Any) -> Callable[[], gym.Env]:
+    """A picklable no-argument builder of `make_env(task, **kwargs)`'s env (for vector envs)."""
+    return functools.partial(_build_env_only, task, **kwargs)
+
+
+def _build_env_only(task: str, **kwargs: Any) -> gym.Env:
+    return make_env(task, **kwargs)[0]
 
 
 def make_env(

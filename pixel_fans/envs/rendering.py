@@ -15,6 +15,7 @@ import ctypes.util
 import os
 import sys
 import weakref
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -32,6 +33,18 @@ GL_BACKENDS: dict[str, tuple[str, str]] = {
 # Cameras still open at interpreter exit are closed by `_close_all` while EGL is still up; left
 # to garbage collection they print an EGLError during teardown.
 _LIVE_CAMERAS: weakref.WeakSet[MujocoCamera] = weakref.WeakSet()
+
+
+@dataclass(frozen=True)
+class MujocoScene:
+    """What one env step costs in bare MuJoCo: `frame_skip` mj_steps and one camera render."""
+
+    model: mujoco.MjModel
+    """The env's own model (with its render settings)."""
+    frame_skip: int
+    """Physics steps per env step."""
+    camera: str | int
+    """The env's default camera."""
 
 
 class RenderingUnavailable(RuntimeError):
@@ -84,7 +97,8 @@ class MujocoCamera:
     `fast` turns off shadows, reflections and multisampling, which dominate the cost of software
     GL (ENVIRONMENT.md: 10-12 → 110-150 renders/s on Meta-World at 64 px); `fast=False` keeps the
     model's own look. `flip` rotates the picture by 180° for cameras mounted upside down
-    (Meta-World's corner cameras).
+    (Meta-World's corner cameras). `scene_option` picks what is drawn (robosuite hides its
+    collision geoms, group 0, this way).
     """
 
     def __init__(
@@ -95,6 +109,7 @@ class MujocoCamera:
         *,
         fast: bool = True,
         flip: bool = False,
+        scene_option: mujoco.MjvOption | None = None,
     ) -> None:
         import mujoco
 
@@ -103,6 +118,7 @@ class MujocoCamera:
         self.image_size = image_size
         self.camera = camera
         self.flip = flip
+        self._scene_option = scene_option
         if fast:
             model.vis.quality.offsamples = 0
             model.vis.quality.shadowsize = 0
@@ -124,7 +140,7 @@ class MujocoCamera:
 
     def render(self, data: mujoco.MjData) -> np.ndarray:
         """The current scene as a uint8 (H, W, 3) array."""
-        self._renderer.update_scene(data, camera=self.camera)
+        self._renderer.update_scene(data, camera=self.camera, scene_option=self._scene_option)
         frame = self._renderer.render()
         if self.flip:
             frame = frame[::-1, ::-1]

@@ -1,0 +1,139 @@
+"""Training configuration: one frozen dataclass, named presets, and the resolved-config file.
+
+Presets give the defaults that depend on the budget; a flag given on the command line wins over
+its preset. `paper` follows the appendix (Tables A4-A6 for model initialisation, D.4 for sizes);
+`cpu` is the default without CUDA and finishes in about an hour on 2 cores; `debug` is tiny and
+is what the tests run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+Method = Literal["fans", "sac", "oracle"]
+Device = Literal["auto", "cpu", "cuda"]
+Preset = Literal["debug", "cpu", "paper"]
+Smoothness = Literal["plain", "ma", "ema"]
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything a training run reads; written to RUN_DIR/config.json."""
+
+    task: str = "sawyer_peg"
+    """Task name (`python -m pixel_fans.envs` lists them) or gym:ID for any gymnasium Box env."""
+    pixels: bool | None = None
+    """Observe stacked frames (--pixels) or the symbolic state (--no-pixels / --symbolic); default:
+    the task's mode in the paper (pixels for sawyer_peg)."""
+    image_size: int = 64
+    """Square frame size in pixels."""
+    frame_stack: int = 4
+    """Frames stacked in one observation (k)."""
+    camera: str | None = None
+    """Camera name (default: the task's own)."""
+    env_module: str | None = None
+    """Module imported before building a gym:ID task, so it can register the id."""
+    method: Method = "fans"
+    """fans (FANS-RL), sac (no θ, the same observation), oracle (SAC given the true θ)."""
+    no_smoothness: bool = False
+    """Ablation: drop the smoothness loss."""
+    no_masks: bool = False
+    """Ablation: no structural relationships (all masks fixed to 1)."""
+    no_compact: bool = False
+    """Ablation: the policy sees all of s and θ, not s^min and θ^min."""
+    no_sparsity: bool = False
+    """Ablation: drop the sparsity loss."""
+    mixed_theta: bool = False
+    """Ablation: one CF inference encoder for a mixed θ instead of separate θ^s and θ^r."""
+    smoothness: Smoothness = "plain"
+    """Smoothness loss: plain (Eq. A7), ma (moving average) or ema (C.5)."""
+    total_steps: int = 20_000
+    """Environment steps of policy learning (after model initialisation)."""
+    init_episodes: int = 100
+    """Episodes collected with a random policy to initialise the model (Tables A4-A6)."""
+    init_updates: int = 2_000
+    """Model updates of the initialisation (masks learned here, then fixed)."""
+    start_steps: int = 1_000
+    """Policy steps with random actions before SAC starts acting."""
+    model_every: int = 1
+    """Env steps between FN-VAE updates during policy learning (Alg. A2: every step)."""
+    sequence_length: int = 10
+    """Length k of the sequences the FN-VAE trains on."""
+    model_batch: int = 32
+    """Sequences per FN-VAE batch."""
+    sac_batch: int = 256
+    """Transitions per SAC batch (D.4.2)."""
+    replay_size: int = 50_000
+    """Replay capacity in env steps (D.4.2)."""
+    latent_dim: int = 40
+    """Latent state features of the pixel model (D.4)."""
+    seed: int = 0
+    """Seed of everything (envs, networks, sampling)."""
+    device: Device = "auto"
+    """auto: CUDA when there is one, else the CPU."""
+    run_dir: str | None = None
+    """Where the run writes config, metrics, checkpoints, graph and recording (default:
+    runs/TASK-METHOD-SEED)."""
+    resume: str | None = None
+    """Continue the run in this folder from its newest good checkpoint."""
+    preset: Preset = "cpu"
+    """Budget and sizes: debug (tests), cpu (default without CUDA), paper (default with CUDA)."""
+    eval_every: int = 5_000
+    """Env steps between evaluation phases (0: only at the end)."""
+    eval_episodes: int = 5
+    """Episodes per evaluation, with the deterministic policy."""
+    checkpoint_every: int = 5_000
+    """Env steps between checkpoints (one is also written at exit)."""
+    keep_checkpoints: int = 3
+    """How many of the newest checkpoints to keep."""
+    log_every: int = 1_000
+    """Env steps between progress lines and metric rows of the losses."""
+    rerun_save: str | None = None
+    """Write the Rerun recording here (default: RUN_DIR/recording.rrd)."""
+    rerun_spawn: bool = False
+    """Open a Rerun viewer and stream to it (warns once and goes on where none can open)."""
+    rerun_connect: str | None = None
+    """Stream to a running viewer at this address (e.g. rerun+http://127.0.0.1:9876/proxy)."""
+    no_rerun: bool = False
+    """Write no recording at all."""
+    rerun_every: int = 500
+    """Env steps between logged frames / reconstructions / θ (small images, sparse)."""
+    save_video: bool = False
+    """Also save each evaluation's first episode as an MP4 in RUN_DIR/videos."""
+
+    def to_json(self) -> str:
+        return json.dumps(dataclasses.asdict(self), indent=2, sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str) -> TrainConfig:
+        values: dict[str, Any] = json.loads(text)
+        names = {field.name for field in dataclasses.fields(cls)}
+        return cls(**{key: value for key, value in values.items() if key in names})
+
+
+PRESETS: dict[str, dict[str, Any]] = {
+    "debug": dict(total_steps=120, init_episodes=2, init_updates=3, start_steps=40,
+                  model_every=4, sequence_length=4, model_batch=4, sac_batch=32, replay_size=2_000,
+                  latent_dim=8, image_size=16, frame_stack=2, eval_every=60, eval_episodes=1,
+                  checkpoint_every=60, log_every=30, rerun_every=30),
+    "cpu": dict(total_steps=20_000, init_episodes=20, init_updates=500, start_steps=1_000,
+                model_every=5, model_batch=16, sac_batch=256, image_size=32, eval_every=5_000),
+    "paper": dict(total_steps=200_000, init_episodes=100, init_updates=5_000, start_steps=5_000,
+                  model_every=1, model_batch=32, image_size=64, eval_every=10_000),
+}
+
+
+def preset_defaults(preset: str) -> dict[str, Any]:
+    """The dataclass defaults with `preset` applied."""
+    defaults = {field.name: field.default for field in dataclasses.fields(TrainConfig)}
+    defaults.update(PRESETS[preset], preset=preset)
+    return defaults
+
+
+def save_config(config: TrainConfig, run_dir: Path) -> None:
+    """Write the resolved config (the run's single source of truth) into the run directory."""
+    (run_dir / "config.json").write_text(config.to_json() + "\n")
