@@ -61,8 +61,9 @@ class RunLogger:
         shown = [f"{phase} {step}/{self.total_steps}", f"{rate:.0f} steps/s"]
         for key in ("train/episode_return", "train/success", "eval/return", "eval/success"):
             if key in self._latest:
-                shown.append(f"{key.split('/', 1)[1].replace('episode_', '')}"
-                             f"{'(eval)' if key.startswith('eval') else ''} {self._latest[key]:.3g}")
+                label = key.split("/", 1)[1].replace("episode_", "")
+                label += "(eval)" if key.startswith("eval") else ""
+                shown.append(f"{label} {self._latest[key]:.3g}")
         losses = [f"{k[5:]} {v:.3g}" for k, v in self._latest.items() if k.startswith("loss/")]
         print(" | ".join(shown + losses[:4]), file=self._stream, flush=True)
 

@@ -18,11 +18,11 @@ import time
 
 os.environ.setdefault("LP_NUM_THREADS", "1")
 
-import gymnasium as gym  # noqa: E402
-import numpy as np  # noqa: E402
+import gymnasium as gym
+import numpy as np
 
-from pixel_fans.envs import MissingSuite, env_factory, make_env, task_names  # noqa: E402
-from pixel_fans.envs.rendering import MujocoCamera, MujocoScene  # noqa: E402
+from pixel_fans.envs import MissingSuite, env_factory, make_env, task_names
+from pixel_fans.envs.rendering import MujocoCamera, MujocoScene
 
 
 def env_rate(task: str, pixels: bool, image_size: int, steps: int) -> float:
