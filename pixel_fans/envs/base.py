@@ -113,6 +113,10 @@ class NonStationaryEnv(gym.Env[np.ndarray, np.ndarray], abc.ABC):
     def _render_frame(self, image_size: int) -> np.ndarray:
         """The current scene as uint8 `(image_size, image_size, 3)`."""
 
+    def _terminated(self) -> bool:
+        """Whether the step just taken ended the episode for real (a fall, say); default never."""
+        return False
+
     def mujoco_scene(self) -> MujocoScene | None:
         """The MuJoCo model behind the env, for the bare-MuJoCo benchmark (None: not MuJoCo)."""
         return None
@@ -160,7 +164,7 @@ class NonStationaryEnv(gym.Env[np.ndarray, np.ndarray], abc.ABC):
         self.global_step += 1
         self.episode_step += 1
         state = self._state()
-        terminated = False
+        terminated = self._terminated()
         if not np.all(np.isfinite(state)) or not np.isfinite(reward):
             # A simulator instability ends the episode; the trainer logs it and goes on.
             terminated, reward = True, 0.0
