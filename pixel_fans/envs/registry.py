@@ -96,11 +96,13 @@ TASKS: dict[str, TaskEntry] = {
                   "mass (D) + target speed (R), across episodes",
                   "m_i = 1.0 + 0.5 sin(0.5 i), s_v = 0.3 + 0.2 sin(0.5 i)"),
         TaskEntry("robosuite_lift_mass", "robosuite_tasks:RobosuiteLiftTask",
-                  "cube mass (D), across episodes", "m_i = m_0 (1 + 0.5 sin(0.5 i))", 100, False,
-                  "robosuite"),
+                  "cube mass (D), across episodes",
+                  "m_i = m_0 (1 + 0.5 sin(0.5 i)), m_0 = 0.0702 kg; robosuite's shaped reward",
+                  100, False, "robosuite"),
         TaskEntry("synthetic_fnmdp", "synthetic:SyntheticFNMDP",
                   "θ^s (D) and θ^r (R), across episodes, known graph",
-                  "θ^s_i = sin(0.5 i), θ^r_i = cos(0.3 i)", 50, False, "pixel_fans"),
+                  "θ^s_i = sin(0.5 i), θ^r_i = cos(0.3 i); r tracks a θ^r-dependent target",
+                  50, False, "pixel_fans"),
     )
 }
 
