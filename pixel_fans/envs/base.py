@@ -20,7 +20,7 @@ from __future__ import annotations
 import abc
 import collections
 from collections.abc import Mapping
-from typing import Any, ClassVar, SupportsFloat
+from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
@@ -36,7 +36,7 @@ _FACTOR_STREAM = 0xFAC7  # spawn key separating the factor RNG from the simulato
 class NonStationaryEnv(gym.Env[np.ndarray, np.ndarray], abc.ABC):
     """Base class of every pixel_fans task (see the module docstring)."""
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 20}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20}  # noqa: RUF012 (gymnasium's)
 
     #: One name per dimension of `_state()`; subclasses set it.
     state_names: tuple[str, ...] = ()
@@ -76,7 +76,7 @@ class NonStationaryEnv(gym.Env[np.ndarray, np.ndarray], abc.ABC):
         self.frame_stack = frame_stack if pixels else 1
         self.render_image_size = image_size
         self.render_mode = render_mode
-        self.action_space = action_space
+        self.action_space: gym.spaces.Box = action_space
         if pixels:
             shape = (frame_stack, image_size, image_size, 3)
             self.observation_space = gym.spaces.Box(0, 255, shape, np.uint8)
@@ -173,7 +173,7 @@ class NonStationaryEnv(gym.Env[np.ndarray, np.ndarray], abc.ABC):
         obs = self._observe(new_episode=False)
         return obs, float(reward), terminated, truncated, self._info(info)
 
-    def render(self) -> np.ndarray:  # type: ignore[override]
+    def render(self) -> np.ndarray:
         """The current frame at the env's image size (64 in symbolic mode)."""
         return self._render_frame(self.render_image_size)
 
