@@ -1,0 +1,120 @@
+"""`python -m pixel_fans.viz RUN_DIR`: open, summarise or photograph a run's Rerun recording.
+
+    python -m pixel_fans.viz runs/x                     # open runs/x/recording.rrd in the viewer
+    python -m pixel_fans.viz runs/x --summary           # entities, rows, time ranges (no display)
+    python -m pixel_fans.viz runs/x --screenshot a.png [--view graph] [--step 500] [--size 1400x900]
+
+RUN_DIR may also be a .rrd path. Bad input (no recording, unknown view) prints one line on
+stderr and exits with 2; a viewer that cannot start exits with 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+RECORDING_NAME = "recording.rrd"
+
+
+class BadInput(ValueError):
+    """What the user passed cannot be used (the message says why); exit status 2."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The CLI's arguments (a function so that other modes can be added beside these)."""
+    parser = argparse.ArgumentParser(
+        prog="python -m pixel_fans.viz", description=__doc__.split("\n")[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("run", type=Path, help=f"run directory (holding {RECORDING_NAME}) or .rrd")
+    parser.add_argument("--summary", action="store_true",
+                        help="print the entities with row counts and time ranges, no display")
+    parser.add_argument("--screenshot", type=Path, metavar="OUT.png",
+                        help="render in the real Rerun viewer, headless, and save a PNG")
+    parser.add_argument("--view", metavar="NAME",
+                        help="with --screenshot: one view (e.g. graph, masks, theta_s) or row "
+                             "(frames, theta, training, structure); default the whole viewer")
+    parser.add_argument("--step", type=int, metavar="N",
+                        help="with --screenshot: time cursor on the step timeline (default last)")
+    parser.add_argument("--size", default="1400x900", metavar="WxH",
+                        help="with --screenshot: viewer window size in pixels")
+    return parser
+
+
+def find_recording(run: Path) -> Path:
+    """`run` itself when it is a .rrd file, else `run/recording.rrd`; BadInput when missing."""
+    if run.is_file():
+        if run.suffix != ".rrd":
+            raise BadInput(f"{run} is not a .rrd file")
+        return run
+    if run.is_dir():
+        candidate = run / RECORDING_NAME
+        if candidate.is_file():
+            return candidate
+        raise BadInput(f"no {RECORDING_NAME} in {run} (was the run made with --no-rerun, or saved "
+                       "elsewhere with --rerun-save? pass the .rrd path)")
+    raise BadInput(f"{run} does not exist")
+
+
+def _window_size(text: str) -> tuple[int, int]:
+    try:
+        width, height = (int(part) for part in text.lower().split("x"))
+    except ValueError:
+        raise BadInput(f"--size wants WxH in pixels, e.g. 1400x900, got {text!r}") from None
+    if width < 100 or height < 100:
+        raise BadInput(f"--size {text} is too small (at least 100x100)")
+    return width, height
+
+
+def _open_in_viewer(rrd: Path) -> int:
+    from pixel_fans.viz.screenshot import rerun_binary
+    from pixel_fans.viz.sinks import has_display
+
+    if not has_display():
+        print(f"pixel_fans.viz: no display to open {rrd}; use --summary or --screenshot OUT.png",
+              file=sys.stderr)
+        return 1
+    try:
+        return subprocess.call([str(rerun_binary()), str(rrd)])
+    except KeyboardInterrupt:
+        return 130
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.screenshot is None and (args.view is not None or args.step is not None):
+        parser.error("--view and --step go with --screenshot")
+    from pixel_fans.viz.screenshot import UnknownView, ViewerError, take_screenshot
+    from pixel_fans.viz.summary import format_summary, summarize
+
+    try:
+        rrd = find_recording(args.run)
+        if args.summary:
+            print(format_summary(summarize(rrd)))
+        if args.screenshot is not None:
+            shot = take_screenshot(rrd, args.screenshot, view=args.view, step=args.step,
+                                   window_size=_window_size(args.size))
+            where = f"view {shot.view}" if shot.view else "whole viewer"
+            print(f"wrote {shot.path} ({where}, step {shot.step}, "
+                  f"{len(shot.entities)} entities loaded)")
+        if not args.summary and args.screenshot is None:
+            return _open_in_viewer(rrd)
+    except (BadInput, UnknownView) as error:
+        print(f"pixel_fans.viz: {error}", file=sys.stderr)
+        return 2
+    except ViewerError as error:
+        print(f"pixel_fans.viz: {error}", file=sys.stderr)
+        return 1
+    except (ValueError, OSError) as error:  # an unreadable or truncated .rrd
+        print(f"pixel_fans.viz: cannot read {args.run}: {error}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
