@@ -43,6 +43,8 @@ class ReplayBuffer:
     obs_shape: the env's observation shape, `(k, H, W, 3)` uint8 pixels or `(d,)` symbolic.
     theta_dim: width of the true factor vector (0 for tasks without known θ).
     theta_s_dim / theta_r_dim: width of the inferred θ^s / θ^r to store, None to store none.
+    latent_dim: width of the inferred latent state s_t to store (pixel FANS: the policy's state
+    input, computed once when acting), None to store none.
     capacity: slots (observations); an H-step episode uses H + 1.
     """
 
@@ -55,6 +57,7 @@ class ReplayBuffer:
         capacity: int = DEFAULT_CAPACITY,
         theta_s_dim: int | None = None,
         theta_r_dim: int | None = None,
+        latent_dim: int | None = None,
     ) -> None:
         if len(obs_shape) not in (1, 4) or (len(obs_shape) == 4 and obs_shape[-1] != 3):
             raise ValueError(f"obs_shape must be (k, H, W, 3) or (d,), got {obs_shape}")
@@ -78,7 +81,8 @@ class ReplayBuffer:
             "theta_true": np.zeros((capacity, theta_dim), np.float32),
         }
         self._thetas = ["theta_true"]
-        for key, dim in (("theta_s", theta_s_dim), ("theta_r", theta_r_dim)):
+        for key, dim in (("theta_s", theta_s_dim), ("theta_r", theta_r_dim),
+                         ("latent_state", latent_dim)):
             if dim is not None:
                 self._arrays[key] = np.zeros((capacity, dim), np.float32)
                 self._thetas.append(key)
@@ -96,10 +100,11 @@ class ReplayBuffer:
         capacity: int = DEFAULT_CAPACITY,
         theta_s_dim: int | None = None,
         theta_r_dim: int | None = None,
+        latent_dim: int | None = None,
     ) -> ReplayBuffer:
         """A buffer for the observations, actions and true factors of `spec`."""
         return cls(spec.obs_shape, spec.action_dim, len(spec.theta_names), capacity=capacity,
-                   theta_s_dim=theta_s_dim, theta_r_dim=theta_r_dim)
+                   theta_s_dim=theta_s_dim, theta_r_dim=theta_r_dim, latent_dim=latent_dim)
 
     # --- writing ---------------------------------------------------------------------------
 
@@ -116,6 +121,7 @@ class ReplayBuffer:
         change_point: bool = False,
         theta_s: np.ndarray | None = None,
         theta_r: np.ndarray | None = None,
+        latent_state: np.ndarray | None = None,
     ) -> None:
         """Store step t: o_t (the env's observation, stacked or one frame), a_t, r_t, its flags.
 
@@ -134,7 +140,8 @@ class ReplayBuffer:
         action = np.asarray(action, np.float32)
         if action.shape != (self.action_dim,):
             raise ValueError(f"action has shape {action.shape}, expected ({self.action_dim},)")
-        factors = {"theta_true": theta_true, "theta_s": theta_s, "theta_r": theta_r}
+        factors = {"theta_true": theta_true, "theta_s": theta_s, "theta_r": theta_r,
+                   "latent_state": latent_state}
         self._write(obs, step, change_point, factors, action, float(reward), bool(terminated))
         self._next_step = step + 1
         self._await_final = bool(terminated or truncated)
@@ -147,11 +154,13 @@ class ReplayBuffer:
         change_point: bool = False,
         theta_s: np.ndarray | None = None,
         theta_r: np.ndarray | None = None,
+        latent_state: np.ndarray | None = None,
     ) -> None:
         """Store an episode's last observation o_H, returned by the step that ended it."""
         if not self._await_final:
             raise ValueError("add_final() follows an add() with terminated or truncated True")
-        factors = {"theta_true": theta_true, "theta_s": theta_s, "theta_r": theta_r}
+        factors = {"theta_true": theta_true, "theta_s": theta_s, "theta_r": theta_r,
+                   "latent_state": latent_state}
         self._write(obs, self._next_step, change_point, factors, None, 0.0, False)
         self._next_step = _NO_EPISODE
         self._await_final = False

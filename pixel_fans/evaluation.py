@@ -1,0 +1,75 @@
+"""Evaluation episodes with the deterministic policy, on a separate env instance.
+
+A pixel_fans task's evaluation env first takes the training env's process state (episode index,
+global step, factor RNG), so evaluation faces the change factors the agent is about to face; the
+training env is not disturbed. A `gym:` env is reset with a seed derived from the evaluation's
+number, so evaluations repeat exactly across runs and resumes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+from pixel_fans.acting import Percept, Perception, change_point
+from pixel_fans.envs.base import NonStationaryEnv
+from pixel_fans.envs.spec import EnvSpec
+from pixel_fans.seeding import derive_seed
+
+Policy = Callable[[Percept, np.ndarray], np.ndarray]
+"""(percept, true θ) → action in [-1, 1]."""
+
+
+def theta_vector(spec: EnvSpec, info: dict) -> np.ndarray:
+    """The true factors of `info["theta"]` in the spec's order (θ^s names, then θ^r)."""
+    theta = info.get("theta", {})
+    return np.array([theta[name] for name in spec.theta_names], np.float32)
+
+
+def to_env_action(action: np.ndarray, space: gym.spaces.Box) -> np.ndarray:
+    """[-1, 1] → the env's bounds."""
+    low, high = space.low, space.high
+    return (low + (np.asarray(action) + 1.0) * 0.5 * (high - low)).astype(space.dtype)
+
+
+def evaluate(env: gym.Env, train_env: gym.Env, spec: EnvSpec, perception: Perception,
+             policy: Policy, episodes: int, seed: int, index: int,
+             video_path: Path | None = None) -> dict[str, float]:
+    """Mean return (and success where the task reports it) over `episodes` episodes."""
+    base = env.unwrapped
+    if isinstance(base, NonStationaryEnv):
+        base.load_state_dict(train_env.unwrapped.state_dict())  # type: ignore[attr-defined]
+    perception.reset()
+    returns, successes, frames = [], [], []
+    assert isinstance(env.action_space, gym.spaces.Box)
+    for episode in range(episodes):
+        if isinstance(base, NonStationaryEnv):
+            obs, info = env.reset()
+        else:
+            obs, info = env.reset(seed=derive_seed(seed, f"eval-{index}-{episode}"))
+        percept = perception.observe(obs, np.zeros(spec.action_dim), 0.0, True, True)
+        total, success, done = 0.0, False, False
+        while not done:
+            action = policy(percept, theta_vector(spec, info))
+            obs, reward, terminated, truncated, info = env.step(to_env_action(action,
+                                                                              env.action_space))
+            if video_path is not None and episode == 0:
+                frames.append(env.render())
+            total += float(reward)
+            success |= bool(info.get("success", False))
+            done = terminated or truncated
+            percept = perception.observe(obs, action, float(reward), False,
+                                         change_point(spec, False, int(info["global_step"])))
+        returns.append(total)
+        successes.append(success)
+    if video_path is not None and frames:
+        from pixel_fans.viz.video import save_video
+
+        save_video(frames, video_path)
+    metrics = {"eval/return": float(np.mean(returns)), "eval/return_std": float(np.std(returns))}
+    if "success" in info:
+        metrics["eval/success"] = float(np.mean(successes))
+    return metrics

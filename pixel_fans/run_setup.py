@@ -1,0 +1,102 @@
+"""Checks before any training starts: config values, device, run directory, resume target.
+
+Each problem raises `UsageError` with one line that says what to do; `python -m pixel_fans.train`
+prints it and exits 2, before anything is written or trained.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import os
+import tempfile
+from pathlib import Path
+
+import torch
+
+from pixel_fans.checkpoint import checkpoint_paths
+from pixel_fans.config import TrainConfig
+from pixel_fans.encoders.cnn import MIN_IMAGE_SIZE, conv_geometry
+from pixel_fans.envs.registry import GYM_PREFIX, get_task
+
+
+class UsageError(ValueError):
+    """Bad input: reported as one line, exit status 2."""
+
+
+def resolve_device(name: str) -> torch.device:
+    """`auto` → CUDA when available, else the CPU; `cuda` without CUDA is an error."""
+    if name == "cuda" and not torch.cuda.is_available():
+        raise UsageError("--device cuda, but torch sees no CUDA device; use --device auto or cpu")
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(name)
+
+
+def resolve_pixels(config: TrainConfig) -> bool:
+    """The observation mode: the flag, else the task's paper default (gym: tasks: symbolic)."""
+    if config.task.startswith(GYM_PREFIX):
+        if config.pixels:
+            raise UsageError(f"{config.task} has no pixel observations here; drop --pixels")
+        return False
+    entry = get_task(config.task)
+    return entry.pixels_default if config.pixels is None else config.pixels
+
+
+def check_values(config: TrainConfig, pixels: bool) -> None:
+    """Budgets, sizes and counts that cannot work."""
+    positive = ["total_steps", "init_episodes", "init_updates", "sequence_length", "model_batch",
+                "sac_batch", "replay_size", "latent_dim", "eval_episodes", "checkpoint_every",
+                "keep_checkpoints", "log_every", "rerun_every", "model_every"]
+    for name in positive:
+        value = getattr(config, name)
+        if value < 1:
+            flag = "--" + name.replace("_", "-")
+            raise UsageError(f"{flag} must be a positive number, got {value}")
+    for name in ("start_steps", "eval_every", "threads"):
+        if getattr(config, name) < 0:
+            raise UsageError(f"--{name.replace('_', '-')} must be >= 0")
+    if config.frame_stack < 1:
+        raise UsageError(f"--frame-stack must be at least 1, got {config.frame_stack}")
+    if pixels:
+        try:
+            conv_geometry(config.image_size)
+        except ValueError as error:
+            raise UsageError(f"--image-size {config.image_size}: {error} "
+                             f"(minimum {MIN_IMAGE_SIZE})") from error
+    if config.env_module:
+        try:
+            importlib.import_module(config.env_module)
+        except ImportError as error:
+            raise UsageError(f"--env-module {config.env_module}: {error}") from error
+
+
+def _check_writable(folder: Path) -> None:
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".write-check-"):
+            pass
+    except OSError as error:
+        raise UsageError(f"run dir {folder} is not writable ({error.strerror}); "
+                         "choose another with --run-dir") from error
+
+
+def prepare_run(config: TrainConfig) -> tuple[TrainConfig, Path, bool]:
+    """`(config, run_dir, resuming)`: the saved config when resuming, else this one."""
+    if config.resume:
+        run_dir = Path(config.resume)
+        saved = run_dir / "config.json"
+        if not saved.is_file() or not checkpoint_paths(run_dir):
+            raise UsageError(f"--resume {run_dir}: no run there (it needs config.json and "
+                             "checkpoints/); start a new run without --resume")
+        resumed = TrainConfig.from_json(saved.read_text())
+        resumed = dataclasses.replace(resumed, resume=str(run_dir), run_dir=str(run_dir))
+        _check_writable(run_dir)
+        return resumed, run_dir, True
+    run_dir = Path(config.run_dir or os.path.join(
+        "runs", f"{config.task.replace(':', '_')}-{config.method}-{config.seed}"))
+    if checkpoint_paths(run_dir):
+        raise UsageError(f"{run_dir} already holds a run; continue it with --resume {run_dir} "
+                         "or pick another --run-dir")
+    _check_writable(run_dir)
+    return dataclasses.replace(config, run_dir=str(run_dir)), run_dir, False

@@ -1,0 +1,436 @@
+"""The FANS-RL training loop (Alg. A2) and its baselines, resumable from checkpoints.
+
+1. Model initialisation: `init_episodes` random episodes; the FN-VAE learns on them for
+   `init_updates` updates with the masks free (updateG on), then the masks are fixed and s^min,
+   θ^min read from the learned graph (written as graph.json).
+2. Policy learning, `total_steps` env steps: each step the policy acts on its inputs
+   (`features.py`), the step goes into replay with the θ the agent used, the FN-VAE takes an
+   update with the masks fixed every `model_every` steps, and SAC takes one update.
+
+Checkpoints are written at the first episode end after every `checkpoint_every` policy steps (so a
+resumed run continues exactly where an uninterrupted one would be) and at exit, also on SIGINT /
+SIGTERM (then mid-episode: the resumed run starts a fresh episode).
+"""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from pixel_fans.acting import Percept, Perception, change_point
+from pixel_fans.agent import SAC, ReplayBuffer, SACBatch, SACConfig
+from pixel_fans.checkpoint import load_latest, save_checkpoint
+from pixel_fans.config import TrainConfig, save_config
+from pixel_fans.envs import make_env
+from pixel_fans.envs.base import NonStationaryEnv
+from pixel_fans.envs.registry import MissingSuite
+from pixel_fans.envs.schedules import restore_rng, rng_state
+from pixel_fans.evaluation import evaluate, theta_vector, to_env_action
+from pixel_fans.features import PolicyInputs, Standardizer
+from pixel_fans.interrupts import EXIT_CODES, RunInterrupted, StopRequest, stop_on_signals
+from pixel_fans.model_training import ModelUpdater, build_model, to_model_batch
+from pixel_fans.run_logging import RunLogger
+from pixel_fans.run_setup import (
+    UsageError,
+    check_values,
+    prepare_run,
+    resolve_device,
+    resolve_pixels,
+)
+from pixel_fans.seeding import derive_seed, seed_everything
+from pixel_fans.viz.model_views import build_recorder, log_step_views
+
+MAX_SKIPPED_UPDATES = 20
+"""Non-finite model updates in a row after which the run stops (the last checkpoint is kept)."""
+
+
+class Trainer:
+    """One training run (see the module docstring); `run()` drives it."""
+
+    def __init__(self, config: TrainConfig, run_dir: Path, device: torch.device) -> None:
+        self.config, self.run_dir, self.device = config, run_dir, device
+        pixels = resolve_pixels(config)
+        env_kwargs = dict(pixels=pixels, image_size=config.image_size,
+                          frame_stack=config.frame_stack, camera=config.camera)
+        try:
+            self.env, self.spec = make_env(config.task, seed=derive_seed(config.seed, "env"),
+                                           **env_kwargs)
+            self.eval_env, _ = make_env(config.task, seed=derive_seed(config.seed, "eval"),
+                                        **env_kwargs)
+        except MissingSuite as error:
+            raise UsageError(str(error)) from error
+        except ValueError as error:  # unknown task, gym id problems, bad sizes
+            raise UsageError(str(error)) from error
+        spec = self.spec
+        self.uses_model = config.method == "fans" or spec.pixels
+        self.model = build_model(config, spec, device) if self.uses_model else None
+        self.updater = ModelUpdater(self.model) if self.model is not None else None
+        dims = self.model.dims if self.model is not None else None
+        self.replay = ReplayBuffer.for_spec(
+            spec, capacity=config.replay_size,
+            theta_s_dim=dims.theta_s_dim if dims else None,
+            theta_r_dim=dims.theta_r_dim if dims else None,
+            latent_dim=dims.state_dim if dims and spec.pixels else None)
+        self.perception = Perception(self.model, spec, device)
+        self.eval_perception = Perception(self.model, spec, device)
+        self.rng = np.random.default_rng(derive_seed(config.seed, "trainer"))
+        self.inputs: PolicyInputs | None = None
+        self.sac: SAC | None = None
+        self.step = 0
+        self.policy_steps = 0
+        self.episodes = 0
+        self.evaluations = 0
+        self.next_checkpoint = config.checkpoint_every
+        self.next_eval = config.eval_every if config.eval_every > 0 else config.total_steps
+        self.latest: dict[str, float] = {}
+        self.logger: RunLogger | None = None
+
+    # --- the two phases --------------------------------------------------------------------
+
+    def _reset_env(self) -> tuple[np.ndarray, dict[str, Any]]:
+        if isinstance(self.env.unwrapped, NonStationaryEnv):
+            return self.env.reset()
+        return self.env.reset(seed=derive_seed(self.config.seed, f"episode-{self.episodes}"))
+
+    def initialise(self) -> None:
+        """Alg. A2 lines 3-6: random episodes, the model learned on them, the graph fixed."""
+        config, spec = self.config, self.spec
+        episodes: list[list[tuple[np.ndarray, np.ndarray, float, bool, bool, dict]]] = []
+        scratch = ReplayBuffer.for_spec(spec, capacity=max(config.init_episodes *
+                                                           (spec.episode_length + 1), 2))
+        for _ in range(config.init_episodes):
+            obs, info = self._reset_env()
+            rows: list[tuple[np.ndarray, np.ndarray, float, bool, bool, dict]] = []
+            done, first = False, True
+            while not done:
+                action = self.rng.uniform(-1.0, 1.0, spec.action_dim).astype(np.float32)
+                next_obs, reward, terminated, truncated, next_info = self.env.step(
+                    to_env_action(action, self.env.action_space))
+                rows.append((obs, action, float(reward), terminated, truncated, info))
+                scratch.add(obs, action, float(reward), is_first=first, terminated=terminated,
+                            truncated=truncated, theta_true=theta_vector(spec, info),
+                            change_point=change_point(spec, first, int(info["global_step"])))
+                self.step += 1
+                done, first = terminated or truncated, False
+                obs, info = next_obs, next_info
+            scratch.add_final(obs, theta_true=theta_vector(spec, info))
+            rows.append((obs, np.zeros(spec.action_dim, np.float32), 0.0, False, False, info))
+            episodes.append(rows)
+            self.episodes += 1
+        if self.model is not None and self.updater is not None:
+            self._fit_model(scratch)
+        self._fill_replay(episodes)
+
+    def _fit_model(self, scratch: ReplayBuffer) -> None:
+        assert self.model is not None and self.updater is not None
+        config = self.config
+        length = min(config.sequence_length, len(scratch))
+        sample = scratch.sample_sequences(max(config.model_batch, 8), length, self.rng)
+        self.model.fit_normalization(to_model_batch(sample, self.device))
+        for update in range(config.init_updates):
+            self.model.anneal(update)
+            batch = to_model_batch(scratch.sample_sequences(config.model_batch, length,
+                                                            self.rng), self.device)
+            values = self.updater.update(batch)
+            self._check_skipped()
+            if (update + 1) % max(config.init_updates // 5, 1) == 0:
+                self._log({f"init/{key}": value for key, value in values.items()})
+        self.model.freeze_graph()
+        graph = self.model.graph()
+        graph.save(self.run_dir / "graph.json")
+        if self.logger is not None and self.logger.recorder is not None:
+            self.logger.recorder.log_graph(graph.to_json())
+
+    def _fill_replay(self, episodes: list[list[tuple]]) -> None:
+        """Put the initial episodes into replay with the θ the trained model infers for them."""
+        spec, states, truths = self.spec, [], []
+        self.perception.reset()
+        for rows in episodes:
+            previous_action, previous_reward = np.zeros(spec.action_dim, np.float32), 0.0
+            for index, (obs, action, reward, terminated, truncated, info) in enumerate(rows):
+                first = index == 0
+                change = change_point(spec, first, int(info["global_step"]))
+                percept = self.perception.observe(obs, previous_action, previous_reward, first,
+                                                  change)
+                states.append(percept.state)
+                truths.append(theta_vector(spec, info))
+                stored = self._stored(percept, info, change)
+                if index == len(rows) - 1:
+                    self.replay.add_final(obs, **stored)
+                else:
+                    self.replay.add(obs, action, reward, is_first=first, terminated=terminated,
+                                    truncated=truncated, **stored)
+                previous_action, previous_reward = action, reward
+        self.inputs = self._policy_inputs(np.stack(states), np.stack(truths))
+        self.sac = SAC(self.inputs.input_dim, spec.action_dim,
+                       SACConfig(batch_size=self.config.sac_batch), self.device,
+                       seed=derive_seed(self.config.seed, "sac"))
+
+    def _policy_inputs(self, states: np.ndarray, truths: np.ndarray) -> PolicyInputs:
+        config, d = self.config, states.shape[1]
+        state_index, theta_s_index, theta_r_index = tuple(range(d)), (), ()
+        if config.method == "fans":
+            assert self.model is not None
+            graph = self.model.graph()
+            theta_s_index = tuple(range(self.model.dims.theta_s_dim))
+            theta_r_index = tuple(range(self.model.dims.theta_r_dim))
+            if not config.no_compact:
+                state_index = tuple(graph.s_min_indices) or state_index
+                theta_s_index = tuple(graph.theta_s_min_indices)
+                theta_r_index = tuple(graph.theta_r_min_indices)
+        return PolicyInputs(config.method, state_index, theta_s_index, theta_r_index,
+                            Standardizer.fit(states), Standardizer.fit(truths))
+
+    def _stored(self, percept: Percept, info: dict, change: bool) -> dict[str, Any]:
+        latent = percept.state if self.spec.pixels else None
+        return dict(theta_true=theta_vector(self.spec, info), change_point=change,
+                    theta_s=percept.theta_s, theta_r=percept.theta_r, latent_state=latent)
+
+    # --- policy learning ---------------------------------------------------------------------
+
+    def _act(self, percept: Percept, theta_true: np.ndarray, deterministic: bool) -> np.ndarray:
+        assert self.inputs is not None and self.sac is not None
+        inputs = self.inputs(percept.state[None], _row(percept.theta_s), _row(percept.theta_r),
+                             theta_true[None])
+        return self.sac.act(inputs, deterministic=deterministic)[0].cpu().numpy()
+
+    def _sac_update(self) -> dict[str, float]:
+        assert self.inputs is not None and self.sac is not None
+        batch = self.replay.sample_transitions(self.config.sac_batch, self.rng)
+        key = "latent_state" if self.spec.pixels else "obs"
+        now = self.inputs(batch[key], batch.get("theta_s"), batch.get("theta_r"),
+                          batch["theta_true"])
+        nxt = self.inputs(batch[f"next_{key}"], batch.get("next_theta_s"),
+                          batch.get("next_theta_r"), batch["next_theta_true"])
+        return self.sac.update(SACBatch(now, batch["action"], batch["reward"], nxt,
+                                        batch["terminated"]))
+
+    def _model_update(self) -> dict[str, float]:
+        assert self.updater is not None
+        sample = self.replay.sample_sequences(self.config.model_batch,
+                                              self.config.sequence_length, self.rng)
+        values = self.updater.update(to_model_batch(sample, self.device))
+        self._check_skipped()
+        return values
+
+    def _check_skipped(self) -> None:
+        if self.updater is not None and self.updater.skipped_in_row >= MAX_SKIPPED_UPDATES:
+            raise RuntimeError(
+                f"{MAX_SKIPPED_UPDATES} model updates in a row had non-finite losses or "
+                f"gradients; stopped, the last good checkpoint in {self.run_dir} is kept "
+                "(lower the learning rate or check the rewards)")
+
+    def learn(self, stop: StopRequest, stop_after: int | None) -> None:
+        """Alg. A2 lines 8-27, until `total_steps` policy steps (or a stop)."""
+        config, spec = self.config, self.spec
+        assert self.sac is not None
+        obs, info = self._reset_env()
+        percept = self.perception.observe(obs, np.zeros(spec.action_dim), 0.0, True, True)
+        first, episode_return, episode_success, length = True, 0.0, False, 0
+        change = True
+        while self.policy_steps < config.total_steps:
+            theta_true = theta_vector(spec, info)
+            if self.policy_steps < config.start_steps:
+                action = self.rng.uniform(-1.0, 1.0, spec.action_dim).astype(np.float32)
+            else:
+                action = self._act(percept, theta_true, deterministic=False)
+            next_obs, reward, terminated, truncated, next_info = self.env.step(
+                to_env_action(action, self.env.action_space))
+            reward = float(reward)
+            self.replay.add(obs, action, reward, is_first=first, terminated=terminated,
+                            truncated=truncated, **self._stored(percept, info, change))
+            self.step += 1
+            self.policy_steps += 1
+            episode_return += reward
+            episode_success |= bool(next_info.get("success", False))
+            length += 1
+            done = terminated or truncated
+            change = change_point(spec, False, int(next_info["global_step"]))
+            percept = self.perception.observe(next_obs, action, reward, False, change)
+            if done:
+                self.replay.add_final(next_obs, **self._stored(percept, next_info, change))
+            if self.uses_model and self.policy_steps % config.model_every == 0:
+                self.latest.update(self._model_update())
+            self.latest.update(self._sac_update())
+            if self.policy_steps % config.rerun_every == 0:
+                self._log_views(next_obs, action, percept, next_info)
+            if self.policy_steps % config.log_every == 0:
+                self._log(dict(self.latest))
+                assert self.logger is not None
+                self.logger.progress(self.policy_steps, "train")
+            obs, info, first = next_obs, next_info, False
+            if done:
+                self._end_episode(episode_return, episode_success, length, next_info)
+                episode_return, episode_success, length = 0.0, False, 0
+                if self.policy_steps >= self.next_eval:
+                    self._evaluate()
+                if self.policy_steps >= self.next_checkpoint or (
+                        stop_after is not None and self.policy_steps >= stop_after):
+                    while self.next_checkpoint <= self.policy_steps:
+                        self.next_checkpoint += config.checkpoint_every
+                    self.save(mid_episode=False)
+                    if stop_after is not None and self.policy_steps >= stop_after:
+                        return
+                if self.policy_steps >= config.total_steps:
+                    break
+                obs, info = self._reset_env()
+                first, change = True, True
+                percept = self.perception.observe(obs, np.zeros(spec.action_dim), 0.0, True,
+                                                  True)
+            if stop:
+                self.save(mid_episode=not done)
+                assert stop.signal is not None
+                name = stop.signal.name
+                raise RunInterrupted(
+                    f"{name}: checkpoint written at step {self.step}; continue with "
+                    f"--resume {self.run_dir}", EXIT_CODES[stop.signal])
+
+    def _end_episode(self, episode_return: float, success: bool, length: int,
+                     info: dict) -> None:
+        self.episodes += 1
+        values = {"train/episode_return": episode_return, "train/episode_length": float(length)}
+        if "success" in info:
+            values["train/success"] = float(success)
+        for name, value in info.get("theta", {}).items():
+            values[f"theta_true/{name}"] = float(value)
+        self._log(values)
+
+    def _evaluate(self) -> None:
+        config = self.config
+        while self.next_eval <= self.policy_steps:
+            self.next_eval += config.eval_every if config.eval_every > 0 else config.total_steps
+        video = None
+        if config.save_video:
+            video = self.run_dir / "videos" / f"eval_step_{self.step:09d}.mp4"
+            video.parent.mkdir(exist_ok=True)
+        metrics = evaluate(self.eval_env, self.env, self.spec, self.eval_perception,
+                           lambda percept, theta: self._act(percept, theta, True),
+                           config.eval_episodes, config.seed, self.evaluations, video)
+        self.evaluations += 1
+        self.latest.update(metrics)
+        self._log(metrics)
+
+    # --- logging and checkpoints ---------------------------------------------------------------
+
+    def _log(self, values: dict[str, float]) -> None:
+        if self.logger is None:
+            return
+        if self.logger.recorder is not None:
+            self.logger.recorder.set_time(self.step, self.episodes)
+        self.logger.log(self.step, values)
+
+    def _log_views(self, obs: np.ndarray, action: np.ndarray, percept: Percept,
+                   info: dict) -> None:
+        if self.logger is None or self.logger.recorder is None:
+            return
+        self.logger.recorder.set_time(self.step, self.episodes)
+        log_step_views(self.logger.recorder, self.model, self.spec, obs, action, percept, info)
+
+    def payload(self, mid_episode: bool) -> dict[str, Any]:
+        assert self.sac is not None and self.inputs is not None
+        env = self.env.unwrapped
+        return {
+            "config": self.config.to_json(),
+            "step": self.step, "policy_steps": self.policy_steps, "episodes": self.episodes,
+            "evaluations": self.evaluations, "next_checkpoint": self.next_checkpoint,
+            "next_eval": self.next_eval, "mid_episode": mid_episode,
+            "model": self.updater.state_dict() if self.updater is not None else None,
+            "sac": self.sac.state_dict(), "inputs": self.inputs.state_dict(),
+            "replay": self.replay.state_dict(), "perception": self.perception.state_dict(),
+            "env": env.state_dict() if isinstance(env, NonStationaryEnv) else None,
+            "rng": rng_state(self.rng), "torch_rng": torch.get_rng_state(),
+            "latest": dict(self.latest),
+        }
+
+    def save(self, mid_episode: bool) -> Path:
+        return save_checkpoint(self.run_dir, self.step, self.payload(mid_episode),
+                               self.config.keep_checkpoints)
+
+    def restore(self, state: dict[str, Any]) -> None:
+        for name in ("step", "policy_steps", "episodes", "evaluations", "next_checkpoint",
+                     "next_eval"):
+            setattr(self, name, int(state[name]))
+        if self.updater is not None and self.model is not None:
+            self.updater.load_state_dict(state["model"])
+            self.model.freeze_graph()
+        self.inputs = PolicyInputs.from_state(state["inputs"])
+        self.sac = SAC(self.inputs.input_dim, self.spec.action_dim,
+                       SACConfig(batch_size=self.config.sac_batch), self.device)
+        self.sac.load_state_dict(state["sac"])
+        self.replay.load_state_dict(state["replay"])
+        self.perception.load_state_dict(state["perception"])
+        if state["env"] is not None:
+            self.env.unwrapped.load_state_dict(state["env"])  # type: ignore[attr-defined]
+        self.rng = restore_rng(state["rng"])
+        torch.set_rng_state(state["torch_rng"])
+        self.latest = {key: float(value) for key, value in state["latest"].items()}
+
+    def close(self) -> None:
+        if self.logger is not None:
+            self.logger.close()
+        self.env.close()
+        self.eval_env.close()
+
+
+def _row(values: np.ndarray | None) -> np.ndarray | None:
+    return None if values is None else values[None]
+
+
+def run(config: TrainConfig, *, stop_after: int | None = None) -> dict[str, float]:
+    """Train as `config` says; returns the final summary (also printed and logged).
+
+    stop_after: stop cleanly at the first episode end after this many policy steps, with a
+    checkpoint (for resume tests), as if the run had been interrupted there.
+    """
+    config, run_dir, resuming = prepare_run(config)
+    check_values(config, resolve_pixels(config))
+    device = resolve_device(config.device)
+    if config.threads > 0:
+        torch.set_num_threads(config.threads)
+    seed_everything(config.seed)
+    trainer = Trainer(config, run_dir, device)
+    state = None
+    if resuming:
+        state, path = load_latest(run_dir)
+        if state.get("mid_episode"):
+            warnings.warn(f"{path.name} was written mid-episode: that episode restarts",
+                          stacklevel=2)
+    else:
+        save_config(config, run_dir)
+    recorder = build_recorder(config, trainer.spec, run_dir, trainer.model)
+    trainer.logger = RunLogger(run_dir, config.total_steps, recorder)
+    print(f"pixel_fans: {config.task} ({'pixels' if trainer.spec.pixels else 'symbolic'}), "
+          f"method {config.method}, preset {config.preset}, device {device}, "
+          f"{config.init_episodes} init episodes + {config.total_steps} steps, run dir {run_dir}",
+          flush=True)
+    try:
+        with stop_on_signals() as stop:
+            if state is not None:
+                trainer.restore(state)
+            else:
+                trainer.initialise()
+                trainer.save(mid_episode=False)
+            trainer.learn(stop, stop_after)
+            if stop_after is not None and trainer.policy_steps < config.total_steps:
+                return dict(trainer.latest)
+            trainer._evaluate()
+            trainer.save(mid_episode=False)
+            if trainer.model is not None:
+                trainer.model.graph().save(run_dir / "graph.json")
+            summary = {key: value for key, value in trainer.latest.items()
+                       if key.startswith("eval/")}
+            trainer._log({"final/" + key.split("/", 1)[1]: value
+                          for key, value in summary.items()})
+            shown = ", ".join(f"{key} {value:.3f}" for key, value in summary.items())
+            print(f"pixel_fans: done, {trainer.step} env steps; {shown}; run dir {run_dir}",
+                  flush=True)
+            return summary
+    finally:
+        trainer.close()
+
+
+__all__ = ["RunInterrupted", "Trainer", "run"]
