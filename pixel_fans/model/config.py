@@ -1,0 +1,183 @@
+"""FN-VAE configuration (frozen, typed; defaults from appendix D.4) and the resolved sizes.
+
+`FNVAEConfig` holds what a user chooses; `ModelDims` holds what the env decides (pixels or not,
+state and action sizes), resolved once from an `EnvSpec` by `resolve_dims` so that the config is
+never mutated (DESIGN.md convention 1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+from pixel_fans.envs.spec import EnvSpec
+
+SMOOTHNESS_KINDS = ("plain", "ma", "ema")
+THETA_POSTERIORS = ("segment", "step")
+
+
+@dataclass(frozen=True)
+class FNVAEConfig:
+    """Sizes, loss weights and mask settings of the FN-VAE (D.4 unless a docstring says why)."""
+
+    latent_dim: int = 40
+    """Latent state features in pixel mode (D.4: 40); symbolic mode uses the state dimension."""
+    theta_s_dim: int | None = None
+    """Size of θ^s; None: one per true dynamics factor of the task (at least 1)."""
+    theta_r_dim: int | None = None
+    """Size of θ^r; None: one per true reward factor of the task (at least 1)."""
+    cnn_filters: tuple[int, ...] = (32, 64, 128, 256, 256)
+    """Filters of the 5 conv layers (D.4)."""
+    cnn_kernels: tuple[int, ...] = (5, 3, 3, 3, 4)
+    """Kernel sizes of the 5 conv layers (D.4)."""
+    inference_hidden: int = 256
+    """Width of the 2-layer MLP before each inference LSTM (CF and state inference, D.4)."""
+    lstm_hidden: int = 256
+    """Hidden units of each inference LSTM (D.4: 256)."""
+    cf_dynamics_hidden: int = 512
+    """Width of the 2-layer CF dynamics networks p_γ^s, p_γ^r, one per θ dimension (D.4: 512)."""
+    dynamics_hidden: int = 128
+    """Width of the 2-layer factored state dynamics, per state dimension (D.4's 512 is one net)."""
+    decoder_hidden: int = 512
+    """Width of the 2-layer reward decoders and one-step predictors (D.4: 512)."""
+    mixed_theta_encoder: bool = False
+    """One CF inference network for θ^s and θ^r together (the C.5 ablation)."""
+    theta_posterior: str = "segment"
+    """`segment`: one θ per change segment, the filtered posterior at its last step (Alg. A2);
+    `step`: every step decodes with its own filtered θ."""
+    learn_masks: bool = True
+    """Learn the causal masks; False fixes every mask to 1 (the 'w/o C' ablation of C.5)."""
+    mask_init_logit: float = 3.0
+    """Initial mask logit: masks start dense (σ(3) ≈ 0.95) and the L1 term prunes them."""
+    mask_threshold: float = 0.5
+    """An edge is read as present when σ(logit) > this (binary masks, graph.json, s^min)."""
+    mask_tau_start: float = 1.0
+    """Gumbel-sigmoid temperature at update 0."""
+    mask_tau_end: float = 0.2
+    """Gumbel-sigmoid temperature after `mask_anneal_steps` updates (linear in between)."""
+    mask_anneal_steps: int = 5000
+    """Updates over which the temperature is annealed (`FNVAE.anneal(step)`)."""
+    k_rec: float = 0.8
+    """k1: weight of the reconstruction terms (D.4)."""
+    k_pred: float = 0.8
+    """k2: weight of the one-step prediction terms (D.4)."""
+    k_kl: float = 0.5
+    """k3: weight of the KL terms (D.4)."""
+    k_sparse: float = 0.1
+    """k4: weight of the sparsity term (D.4)."""
+    k_smooth: float = 0.02
+    """k5: weight of the smoothness term (D.4)."""
+    w_s_s: float = 0.1
+    """w1: L1 weight of C^{s→s} (D.4)."""
+    w_a_s: float = 0.1
+    """w2: L1 weight of C^{a→s} (D.4)."""
+    w_theta_s_s: float = 0.1
+    """w3: L1 weight of C^{θs→s} (D.4)."""
+    w_s_r: float = 0.1
+    """w4: L1 weight of c^{s→r} (D.4)."""
+    w_a_r: float = 0.1
+    """w5: L1 weight of c^{a→r} (D.4)."""
+    w_theta_s_theta_s: float = 0.1
+    """w6: L1 weight of C^{θs→θs} (D.4)."""
+    w_theta_r_theta_r: float = 0.1
+    """w7: L1 weight of C^{θr→θr} (D.4)."""
+    w_s_o: float = 0.1
+    """w8: L1 weight of c^{s→o}, pixels only (D.4)."""
+    smoothness: str = "plain"
+    """Smoothness loss: `plain` (Eq. A7), `ma` or `ema` (C.5)."""
+    smooth_window: int = 2
+    """Window T of the moving-average smoothness loss (C.5 uses 2)."""
+    smooth_beta: float = 0.98
+    """β of the exponential-moving-average smoothness loss (C.5 uses 0.98)."""
+    pixel_std: float = 1.0
+    """Fixed std of the Gaussian pixel likelihood, in [-0.5, 0.5] pixel units."""
+    learned_reward_std: bool = True
+    """Reward decoders predict their std (bounded); False: the fixed `reward_std`."""
+    reward_std: float = 1.0
+    """Fixed std of the Gaussian reward likelihood (normalised units) when not learned."""
+    kl_free_nats: float = 0.0
+    """Free nats per KL term and step (0 = the paper's plain KL)."""
+    learning_rate: float = 3e-4
+    """Adam learning rate of the networks (D.4's 0.1 is for plain SGD; see docs/paper_map.md)."""
+    mask_learning_rate: float = 1e-2
+    """Adam learning rate of the mask logits, so that pruning takes hundreds of updates."""
+    lr_decay: float = 0.99
+    """Multiplicative learning-rate decay per epoch of model updates (D.4)."""
+    grad_clip_norm: float = 100.0
+    """Global gradient-norm clip applied by the trainer."""
+
+    def __post_init__(self) -> None:
+        if self.smoothness not in SMOOTHNESS_KINDS:
+            raise ValueError(f"smoothness must be one of {SMOOTHNESS_KINDS}, got {self.smoothness}")
+        if self.theta_posterior not in THETA_POSTERIORS:
+            raise ValueError(
+                f"theta_posterior must be one of {THETA_POSTERIORS}, got {self.theta_posterior}"
+            )
+        if len(self.cnn_filters) != len(self.cnn_kernels):
+            raise ValueError("cnn_filters and cnn_kernels must have the same length")
+        if not 0.0 < self.mask_threshold < 1.0:
+            raise ValueError(f"mask_threshold must lie in (0, 1), got {self.mask_threshold}")
+        if self.latent_dim < 1 or self.smooth_window < 1:
+            raise ValueError("latent_dim and smooth_window must be >= 1")
+
+    @classmethod
+    def tiny(cls, **overrides: object) -> FNVAEConfig:
+        """Small sizes for tests and CPU smoke runs (same structure, a few thousand weights)."""
+        small = cls(
+            latent_dim=6,
+            cnn_filters=(4, 8, 8, 16, 16),
+            inference_hidden=32,
+            lstm_hidden=32,
+            cf_dynamics_hidden=16,
+            dynamics_hidden=16,
+            decoder_hidden=32,
+            mask_anneal_steps=100,
+        )
+        return replace(small, **overrides)  # type: ignore[arg-type]
+
+
+PRESETS: dict[str, FNVAEConfig] = {"paper": FNVAEConfig(), "tiny": FNVAEConfig.tiny()}
+"""Named configurations: `paper` (D.4) and `tiny` (tests)."""
+
+
+@dataclass(frozen=True)
+class ModelDims:
+    """Sizes the env decides, resolved from an `EnvSpec` (never from the config alone)."""
+
+    pixels: bool
+    """Stacked frames (True) or the symbolic state (False)."""
+    obs_shape: tuple[int, ...]
+    """One observation: `(k, H, W, 3)` uint8 or `(d,)` float."""
+    state_dim: int
+    """d: latent state features (pixels) or the observed state's dimension (symbolic)."""
+    action_dim: int
+    """m: action dimension."""
+    theta_s_dim: int
+    """p: size of θ^s."""
+    theta_r_dim: int
+    """q: size of θ^r."""
+    frame_stack: int
+    """k: frames per observation (1 in symbolic mode)."""
+    image_size: int
+    """Square frame side (0 in symbolic mode)."""
+
+
+def resolve_dims(spec: EnvSpec, config: FNVAEConfig) -> ModelDims:
+    """The model's sizes for `spec` under `config`."""
+    if spec.pixels:
+        expected = (spec.frame_stack, spec.image_size, spec.image_size, 3)
+        if tuple(spec.obs_shape) != expected:
+            raise ValueError(f"pixel EnvSpec obs_shape {spec.obs_shape}, expected {expected}")
+    p = config.theta_s_dim if config.theta_s_dim is not None else max(1, len(spec.theta_s_names))
+    q = config.theta_r_dim if config.theta_r_dim is not None else max(1, len(spec.theta_r_names))
+    if p < 1 or q < 1:
+        raise ValueError(f"theta sizes must be >= 1, got theta_s_dim={p}, theta_r_dim={q}")
+    return ModelDims(
+        pixels=spec.pixels,
+        obs_shape=tuple(spec.obs_shape),
+        state_dim=config.latent_dim if spec.pixels else spec.state_dim,
+        action_dim=spec.action_dim,
+        theta_s_dim=p,
+        theta_r_dim=q,
+        frame_stack=spec.frame_stack if spec.pixels else 1,
+        image_size=spec.image_size if spec.pixels else 0,
+    )

@@ -1,0 +1,106 @@
+"""Factored networks: one small MLP per child variable, run as a few batched einsums.
+
+`FactoredMLP` holds weights of shape `(children, in, hidden)` so that child i computes its output
+from `mask_i ⊙ x` only — its masked parents — with its own weights, in one grouped matmul rather
+than d Python-level networks. A parent whose mask entry is 0 contributes an exact 0 input to that
+child, hence no effect.
+
+`FactoredDynamics` is p_γ^o(s_t | s_{t-1}, a_{t-1}, θ^s; C^{s→s}, C^{a→s}, C^{θs→s}) (Eq. A1):
+a diagonal Gaussian whose i-th mean and std come from the i-th child network. The same class
+models the CF dynamics θ_{j,t} ~ g_j(C^{θ→θ}_j ⊙ θ_{t-1}) (see `change_factors.py`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+MIN_LOG_STD = -5.0
+MAX_LOG_STD = 2.0
+
+
+def bounded_log_std(raw: torch.Tensor) -> torch.Tensor:
+    """Map a raw output to a log-std in (MIN_LOG_STD, MAX_LOG_STD), ≈ identity near 0.
+
+    Soft clamps on both sides keep a fresh network near std 1 (raw 0 → log-std ≈ -0.13)."""
+    upper = MAX_LOG_STD - F.softplus(MAX_LOG_STD - raw)
+    return MIN_LOG_STD + F.softplus(upper - MIN_LOG_STD)
+
+
+class FactoredMLP(nn.Module):
+    """`children` independent 2-hidden-layer MLPs over masked copies of one input vector.
+
+    forward: x `(N, in)`, mask `(children, in)` → `(N, children, out)`.
+    """
+
+    def __init__(self, children: int, in_dim: int, hidden: int, out_dim: int) -> None:
+        super().__init__()
+        self.children_count, self.in_dim, self.out_dim = children, in_dim, out_dim
+        self.w1 = nn.Parameter(torch.empty(children, in_dim, hidden))
+        self.b1 = nn.Parameter(torch.zeros(children, hidden))
+        self.w2 = nn.Parameter(torch.empty(children, hidden, hidden))
+        self.b2 = nn.Parameter(torch.zeros(children, hidden))
+        self.w3 = nn.Parameter(torch.empty(children, hidden, out_dim))
+        self.b3 = nn.Parameter(torch.zeros(children, out_dim))
+        for weight in (self.w1, self.w2, self.w3):
+            bound = 1.0 / math.sqrt(weight.shape[1])
+            nn.init.uniform_(weight, -bound, bound)
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        if x.shape[-1] != self.in_dim or mask.shape != (self.children_count, self.in_dim):
+            raise ValueError(
+                f"FactoredMLP got x {tuple(x.shape)} and mask {tuple(mask.shape)}, expected "
+                f"(N, {self.in_dim}) and ({self.children_count}, {self.in_dim})"
+            )
+        masked = x.unsqueeze(1) * mask  # (N, children, in): child i sees mask_i ⊙ x
+        h = F.elu(torch.einsum("nci,cih->nch", masked, self.w1) + self.b1)
+        h = F.elu(torch.einsum("nch,chk->nck", h, self.w2) + self.b2)
+        return torch.einsum("nch,cho->nco", h, self.w3) + self.b3
+
+
+class FactoredGaussian(nn.Module):
+    """A diagonal Gaussian over `children` variables, each from its masked parents.
+
+    forward: parents `(..., in)`, mask `(children, in)` → mean, std, each `(..., children)`.
+    """
+
+    def __init__(self, children: int, in_dim: int, hidden: int) -> None:
+        super().__init__()
+        self.children_count = children
+        self.net = FactoredMLP(children, in_dim, hidden, 2)
+
+    def forward(
+        self, parents: torch.Tensor, mask: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        lead = parents.shape[:-1]
+        out = self.net(parents.reshape(-1, parents.shape[-1]), mask)
+        mean, raw_std = out[..., 0], out[..., 1]
+        std = bounded_log_std(raw_std).exp()
+        return mean.reshape(*lead, -1), std.reshape(*lead, -1)
+
+
+class FactoredDynamics(nn.Module):
+    """p_γ^o(s_t | s_{t-1}, a_{t-1}, θ^s): child s_i sees C^{s→s}_i, C^{a→s}_i, C^{θs→s}_i parents.
+
+    forward: s_prev `(..., d)`, a_prev `(..., m)`, theta_s `(..., p)` and the three masks →
+    mean, std `(..., d)`.
+    """
+
+    def __init__(self, state_dim: int, action_dim: int, theta_dim: int, hidden: int) -> None:
+        super().__init__()
+        self.state_dim = state_dim
+        self.gaussian = FactoredGaussian(state_dim, state_dim + action_dim + theta_dim, hidden)
+
+    def forward(
+        self,
+        s_prev: torch.Tensor,
+        a_prev: torch.Tensor,
+        theta_s: torch.Tensor,
+        masks: dict[str, torch.Tensor],
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        parents = torch.cat([s_prev, a_prev, theta_s], dim=-1)
+        mask = torch.cat([masks["s_to_s"], masks["a_to_s"], masks["theta_s_to_s"]], dim=-1)
+        return self.gaussian(parents, mask)

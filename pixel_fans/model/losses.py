@@ -1,0 +1,160 @@
+"""The FN-VAE objective, Eq. A3–A13, every term by name.
+
+Terms are negative log-likelihoods and KLs to *minimise* (the appendix writes L_vae as an objective
+with log-likelihoods and subtracted KL, sparsity and smoothness; Alg. A1 then descends its
+gradient, so the signs are flipped here once, consistently):
+
+    total = k1 (rec_obs | rec_dyn  + rec_rw) + k2 (pred_obs | pred_dyn + pred_rw)
+          + k3 (kl_theta_s + kl_theta_r [+ kl_s]) + k4 sparse + k5 smooth
+
+Pixel mode (Eq. A9–A13): `rec_obs` −log p_α1(o_t | s_t; c^{s→o}), `pred_obs` −log p_α2(o_{t+1} |
+s_t, a_t, θ^s), `kl_s` KL(q_φ^o(s_t | τ, θ^s) ‖ p_γ^o(s_t | s_{t-1}, a_{t-1}, θ^s; C)).
+Symbolic mode (Eq. A3–A7): the observation terms are the state terms, `rec_dyn` −log p(s_t |
+s_{t-1}, a_{t-1}, θ^s; C) and `pred_dyn` −log p_α2(s_{t+1} | s_t, a_t, θ^s); there is no `kl_s`.
+Both: `rec_rw` −log p_β1(r_t | s_t, a_t, θ^r; c), `pred_rw` −log p_β2(r_{t+1} | s_t, a_t, a_{t+1},
+θ^r), `kl_theta_s`, `kl_theta_r` (Eq. A5/A11), `sparse` (Eq. A6/A12), `smooth` (Eq. A7/A13, or
+the MA / EMA variants of C.5).
+
+Scales: likelihood terms sum over the dimensions of one step (pixels: k·H·W·3 values) and average
+over the steps they apply to; θ KLs sum over dimensions and over the steps that pay them, divided
+by B·T (a per-step rate, so a segment pays once); `smooth` averages over the B·(T-1) step pairs;
+`sparse` is the plain weighted L1 over mask probabilities, once per update.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import torch
+
+from pixel_fans.model.types import SequenceOutput
+
+if TYPE_CHECKING:
+    from pixel_fans.model.fnvae import FNVAE
+
+HALF_LOG_2PI = 0.5 * math.log(2.0 * math.pi)
+
+
+def gaussian_nll(x: torch.Tensor, mean: torch.Tensor, std: torch.Tensor | float) -> torch.Tensor:
+    """Elementwise −log N(x; mean, std²)."""
+    std_t = torch.as_tensor(std, dtype=mean.dtype, device=mean.device)
+    return 0.5 * ((x - mean) / std_t) ** 2 + torch.log(std_t) + HALF_LOG_2PI
+
+
+def gaussian_kl(
+    mean_q: torch.Tensor, std_q: torch.Tensor, mean_p: torch.Tensor, std_p: torch.Tensor
+) -> torch.Tensor:
+    """Elementwise KL(N(mean_q, std_q²) ‖ N(mean_p, std_p²))."""
+    var_ratio = (std_q / std_p) ** 2
+    return 0.5 * (var_ratio + ((mean_q - mean_p) / std_p) ** 2 - 1.0 - torch.log(var_ratio))
+
+
+def smoothness(theta: torch.Tensor, kind: str, window: int = 2, beta: float = 0.98) -> torch.Tensor:
+    """Per-step-pair mean of ‖θ_t − target_t‖_1 for θ `(B, T, p)`.
+
+    plain (Eq. A7): target θ_{t-1}; ma (C.5): the mean of the previous `window` values (fewer at
+    the start); ema (C.5): βθ_{t-1} + (1-β)v_{t-2} = v_{t-1}, with v_t = βθ_t + (1-β)v_{t-1}, v = 0
+    before the first step.
+    """
+    steps = theta.shape[1]
+    if steps < 2:
+        return theta.new_zeros(())
+    if kind == "plain":
+        target = theta[:, :-1]
+    elif kind == "ma":
+        csum = torch.cat([torch.zeros_like(theta[:, :1]), theta.cumsum(1)], 1)
+        ends = torch.arange(1, steps, device=theta.device)
+        starts = (ends - window).clamp_min(0)
+        target = (csum[:, ends] - csum[:, starts]) / (ends - starts).unsqueeze(-1).to(theta.dtype)
+    elif kind == "ema":
+        v = torch.zeros_like(theta[:, 0])
+        targets = []
+        for t in range(steps - 1):
+            v = beta * theta[:, t] + (1.0 - beta) * v
+            targets.append(v)
+        target = torch.stack(targets, 1)
+    else:
+        raise ValueError(f"unknown smoothness kind {kind!r}")
+    return (theta[:, 1:] - target).abs().sum(-1).mean()
+
+
+def _masked_mean(values: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Mean of `values` `(B, T)` over the True entries of `mask` (0 when there are none)."""
+    weight = mask.to(values.dtype)
+    return (values * weight).sum() / weight.sum().clamp_min(1.0)
+
+
+def _kl_rate(kl: torch.Tensor, rows: torch.Tensor, free_nats: float) -> torch.Tensor:
+    """Sum of per-step KLs `(B, T)` over `rows`, divided by B·T."""
+    if free_nats > 0:
+        kl = kl.clamp_min(free_nats)
+    return (kl * rows.to(kl.dtype)).sum() / rows.numel()
+
+
+def compute_terms(
+    model: FNVAE, batch: dict[str, torch.Tensor], out: SequenceOutput
+) -> dict[str, torch.Tensor]:
+    """Every unweighted loss term of one batch, by name (see the module docstring)."""
+    cfg, dims = model.config, model.dims
+    is_first = batch["is_first"]
+    action = batch["action"].to(out.features.dtype)
+    reward = model.normalize_reward(batch["reward"])
+    states, factors, masks = out.states, out.factors, out.masks
+    s, theta_s, theta_r = states.sample, factors.theta_s, factors.theta_r
+    has_next = torch.zeros_like(is_first)
+    has_next[:, :-1] = ~is_first[:, 1:]
+    terms: dict[str, torch.Tensor] = {}
+
+    prior_mean, prior_std = model.transition(out.prev_state, out.prev_action, theta_s, masks)
+    next_mean, next_std = model.predict_next_state(s[:, :-1], action[:, :-1], theta_s[:, :-1])
+    if dims.pixels:
+        target = batch["obs"].to(s.dtype).div(255.0).sub(0.5)
+        recon = model.decode(s, masks)
+        terms["rec_obs"] = gaussian_nll(target, recon, cfg.pixel_std).flatten(2).sum(-1).mean()
+        # Alg. A1 moves the masks G only by rec, KL and sparse terms: prediction sees them fixed.
+        predicted = model.decode(next_mean, {**masks, "s_to_o": masks["s_to_o"].detach()})
+        nll = gaussian_nll(target[:, 1:], predicted, cfg.pixel_std).flatten(2).sum(-1)
+        terms["pred_obs"] = _masked_mean(nll, has_next[:, :-1])
+        has = out.has_prev_state.unsqueeze(-1)
+        prior_mean = torch.where(has, prior_mean, torch.zeros_like(prior_mean))
+        prior_std = torch.where(has, prior_std, torch.ones_like(prior_std))
+        kl_s = gaussian_kl(states.mean, states.std, prior_mean, prior_std).sum(-1)
+        terms["kl_s"] = kl_s.clamp_min(cfg.kl_free_nats).mean() if cfg.kl_free_nats else kl_s.mean()
+    else:
+        nll = gaussian_nll(s, prior_mean, prior_std).sum(-1)
+        terms["rec_dyn"] = _masked_mean(nll, out.has_prev_state)
+        nll = gaussian_nll(s[:, 1:], next_mean, next_std).sum(-1)
+        terms["pred_dyn"] = _masked_mean(nll, has_next[:, :-1])
+
+    reward_mean, reward_std = model.reward(s, action, theta_r, masks)
+    terms["rec_rw"] = gaussian_nll(reward, reward_mean, reward_std).mean()
+    next_mean, next_std = model.predict_reward(
+        s[:, :-1], action[:, :-1], action[:, 1:], theta_r[:, :-1]
+    )
+    nll = gaussian_nll(reward[:, 1:], next_mean, next_std)
+    terms["pred_rw"] = _masked_mean(nll, has_next[:, :-1])
+
+    parts = model.change_factors.kl_parts(factors, masks)
+    for name, (mean_q, std_q, mean_p, std_p) in parts.items():
+        kl = gaussian_kl(mean_q, std_q, mean_p, std_p).sum(-1)
+        terms[f"kl_{name}"] = _kl_rate(kl, factors.kl_rows, cfg.kl_free_nats)
+
+    terms["sparse"] = model.masks.sparsity()
+    terms["smooth"] = smoothness(
+        theta_s, cfg.smoothness, cfg.smooth_window, cfg.smooth_beta
+    ) + smoothness(theta_r, cfg.smoothness, cfg.smooth_window, cfg.smooth_beta)
+    return terms
+
+
+def weighted_total(terms: dict[str, torch.Tensor], model: FNVAE) -> torch.Tensor:
+    """k1·rec + k2·pred + k3·KL + k4·sparse + k5·smooth over the terms present."""
+    cfg = model.config
+    groups = {
+        "rec": cfg.k_rec, "pred": cfg.k_pred, "kl": cfg.k_kl,
+        "sparse": cfg.k_sparse, "smooth": cfg.k_smooth,
+    }
+    total = next(iter(terms.values())).new_zeros(())
+    for name, value in terms.items():
+        total = total + groups[name.split("_")[0]] * value
+    return total

@@ -1,0 +1,147 @@
+"""The causal masks C^{·→·} as learnable logits with a Gumbel-sigmoid relaxation.
+
+Each mask is a `(children, parents)` matrix of logits `l`; rows are the affected variables and
+columns their possible parents, the layout of graph.json. Its edge probability is σ(l).
+
+- Training (and the graph not frozen): a relaxed sample σ((l + log u − log(1 − u)) / τ),
+  u ~ U(0, 1) — the binary-concrete / Gumbel-sigmoid relaxation — one sample per forward pass,
+  shared by the batch. The temperature τ is annealed linearly from `mask_tau_start` to
+  `mask_tau_end` over `mask_anneal_steps` updates by `GraphMasks.anneal(step)`.
+- Evaluation, or after `freeze()` (Alg. A1 with updateG = False): the binary mask
+  1(σ(l) > `mask_threshold`), so a pruned parent has exactly no effect.
+
+Masks start dense (logit `mask_init_logit` = 3, σ ≈ 0.95) and the L1 term of Eq. A6/A12, on the
+probabilities σ(l), prunes them. With `learn_masks=False` (the ablation without structure) every
+mask is fixed to 1 and costs nothing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from pixel_fans.model.config import FNVAEConfig, ModelDims
+
+
+@dataclass(frozen=True)
+class MaskSpec:
+    """One mask: its key in the module, its graph.json name, sparsity weight and shape."""
+
+    key: str
+    """Attribute-safe key (`s_to_s`)."""
+    name: str
+    """graph.json name (`s->s`)."""
+    weight: float
+    """w_i of Eq. A6/A12."""
+    rows: tuple[str, ...]
+    """Children (the affected variables)."""
+    cols: tuple[str, ...]
+    """Parents."""
+
+
+def variable_names(prefix: str, count: int) -> tuple[str, ...]:
+    """`s0, s1, ...`-style names."""
+    return tuple(f"{prefix}{i}" for i in range(count))
+
+
+def mask_specs(dims: ModelDims, config: FNVAEConfig) -> tuple[MaskSpec, ...]:
+    """Every mask the model learns, in graph.json order (`s->o` in pixel mode only)."""
+    s = variable_names("s", dims.state_dim)
+    a = variable_names("a", dims.action_dim)
+    ts = variable_names("theta_s", dims.theta_s_dim)
+    tr = variable_names("theta_r", dims.theta_r_dim)
+    specs = [
+        MaskSpec("s_to_s", "s->s", config.w_s_s, s, s),
+        MaskSpec("a_to_s", "a->s", config.w_a_s, s, a),
+        MaskSpec("theta_s_to_s", "theta_s->s", config.w_theta_s_s, s, ts),
+        MaskSpec("s_to_r", "s->r", config.w_s_r, ("r",), s),
+        MaskSpec("a_to_r", "a->r", config.w_a_r, ("r",), a),
+        MaskSpec("theta_s_to_theta_s", "theta_s->theta_s", config.w_theta_s_theta_s, ts, ts),
+        MaskSpec("theta_r_to_theta_r", "theta_r->theta_r", config.w_theta_r_theta_r, tr, tr),
+    ]
+    if dims.pixels:
+        specs.append(MaskSpec("s_to_o", "s->o", config.w_s_o, ("o",), s))
+    return tuple(specs)
+
+
+def gumbel_sigmoid(logits: torch.Tensor, temperature: float) -> torch.Tensor:
+    """A relaxed Bernoulli(σ(logits)) sample in (0, 1)."""
+    u = torch.rand_like(logits).clamp_(1e-6, 1.0 - 1e-6)
+    noise = torch.log(u) - torch.log1p(-u)
+    return torch.sigmoid((logits + noise) / temperature)
+
+
+def linear_temperature(step: int, start: float, end: float, steps: int) -> float:
+    """τ after `step` updates: linear from `start` to `end` over `steps`, then `end`."""
+    if steps <= 0:
+        return end
+    frac = min(max(step, 0) / steps, 1.0)
+    return start + (end - start) * frac
+
+
+class GraphMasks(nn.Module):
+    """All masks of the FN-VAE; `sample()` gives the matrices the networks multiply inputs by."""
+
+    temperature: torch.Tensor
+    frozen: torch.Tensor
+
+    def __init__(self, dims: ModelDims, config: FNVAEConfig) -> None:
+        super().__init__()
+        self.config = config
+        self.specs = {spec.key: spec for spec in mask_specs(dims, config)}
+        self.logits = nn.ParameterDict(
+            {
+                key: nn.Parameter(torch.full((len(s.rows), len(s.cols)), config.mask_init_logit))
+                for key, s in self.specs.items()
+            }
+        )
+        if not config.learn_masks:
+            self.logits.requires_grad_(False)
+        self.register_buffer("temperature", torch.tensor(config.mask_tau_start))
+        self.register_buffer("frozen", torch.tensor(False))
+
+    def anneal(self, step: int) -> float:
+        """Set the relaxation temperature for update `step`; returns it."""
+        c = self.config
+        tau = linear_temperature(step, c.mask_tau_start, c.mask_tau_end, c.mask_anneal_steps)
+        self.temperature.fill_(tau)
+        return tau
+
+    def freeze(self) -> None:
+        """Fix the graph (updateG = False): binary masks from now on, no gradient to logits."""
+        self.frozen.fill_(True)
+        self.logits.requires_grad_(False)
+
+    def probs(self, key: str) -> torch.Tensor:
+        """Edge probabilities σ(l) `(rows, cols)` (ones when masks are not learned)."""
+        logits = self.logits[key]
+        if not self.config.learn_masks:
+            return torch.ones_like(logits)
+        return torch.sigmoid(logits)
+
+    def binary(self, key: str) -> torch.Tensor:
+        """The binary mask `(rows, cols)` read by the threshold."""
+        return (self.probs(key) > self.config.mask_threshold).to(self.logits[key].dtype)
+
+    def sample(self) -> dict[str, torch.Tensor]:
+        """The mask each network uses in this forward pass, by key."""
+        out = {}
+        for key, logits in self.logits.items():
+            if not self.config.learn_masks:
+                out[key] = torch.ones_like(logits)
+            elif self.training and not bool(self.frozen):
+                out[key] = gumbel_sigmoid(logits, float(self.temperature))
+            else:
+                out[key] = self.binary(key)
+        return out
+
+    def sparsity(self) -> torch.Tensor:
+        """L_sparse = Σ_i w_i ‖C_i‖_1 on the edge probabilities (Eq. A6 / A12)."""
+        total = self.logits[next(iter(self.specs))].new_zeros(())
+        if not self.config.learn_masks:
+            return total
+        for key, spec in self.specs.items():
+            total = total + spec.weight * self.probs(key).sum()
+        return total

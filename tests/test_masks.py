@@ -1,0 +1,140 @@
+"""Causal masks: a blocked parent has no effect; relaxation, threshold, annealing, freezing."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from fnvae_helpers import make_model
+
+from pixel_fans.model import FNVAE
+from pixel_fans.model.masks import gumbel_sigmoid, linear_temperature
+
+BLOCKED = -10.0
+
+
+def _block(model: FNVAE, key: str, child: int, parent: int) -> None:
+    with torch.no_grad():
+        model.masks.logits[key][child, parent] = BLOCKED
+
+
+def _inputs(model: FNVAE, n: int = 5) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    gen = torch.Generator().manual_seed(1)
+    dims = model.dims
+    return (torch.randn(n, dims.state_dim, generator=gen),
+            torch.randn(n, dims.action_dim, generator=gen),
+            torch.randn(n, dims.theta_s_dim, generator=gen))
+
+
+@pytest.mark.parametrize(("key", "slot", "parent"), [
+    ("s_to_s", 0, 2), ("a_to_s", 1, 1), ("theta_s_to_s", 2, 0),
+])
+@pytest.mark.parametrize("frozen", [False, True])
+def test_blocked_parent_leaves_the_child_of_the_state_dynamics_unchanged(
+    key: str, slot: int, parent: int, frozen: bool
+) -> None:
+    model = make_model(False)
+    child = 1
+    _block(model, key, child, parent)
+    if frozen:  # training mode with the graph fixed (updateG = False) reads binary masks too
+        model.freeze_graph()
+    else:
+        model.eval()
+    inputs = list(_inputs(model))
+    mean, std = model.transition(*inputs)
+    inputs[slot] = inputs[slot].clone()
+    inputs[slot][:, parent] += 3.0
+    mean2, std2 = model.transition(*inputs)
+    assert torch.equal(mean[:, child], mean2[:, child])
+    assert torch.equal(std[:, child], std2[:, child])
+    others = [i for i in range(model.dims.state_dim) if i != child]
+    assert not torch.allclose(mean[:, others], mean2[:, others])  # the unblocked children do see it
+
+
+@pytest.mark.parametrize(("key", "slot", "parent"), [("s_to_r", 0, 3), ("a_to_r", 1, 0)])
+def test_blocked_parent_of_the_reward_has_no_effect(key: str, slot: int, parent: int) -> None:
+    model = make_model(False).eval()
+    s, a, _ = _inputs(model)
+    theta_r = torch.randn(s.shape[0], model.dims.theta_r_dim)
+    changed = [s.clone(), a.clone()]
+    changed[slot][:, parent] += 3.0
+    _block(model, key, 0, parent)
+    assert torch.equal(model.reward(*changed, theta_r)[0], model.reward(s, a, theta_r)[0])
+    with torch.no_grad():  # the same parent through an open edge does change the reward
+        model.masks.logits[key][0, parent] = 3.0
+    assert not torch.equal(model.reward(*changed, theta_r)[0], model.reward(s, a, theta_r)[0])
+
+
+@pytest.mark.parametrize("group", ["s", "r"])
+def test_blocked_change_factor_parent_has_no_effect(group: str) -> None:
+    model = make_model(False, theta_s_dim=2, theta_r_dim=3).eval()
+    key = f"theta_{group}_to_theta_{group}"
+    net = getattr(model.change_factors, f"dynamics_{group}")
+    size = model.masks.logits[key].shape[0]
+    _block(model, key, 0, 1)
+    masks = {k: model.masks.binary(k) for k in model.masks.specs}
+    prev = torch.randn(4, size)
+    has = torch.ones(4, dtype=torch.bool)
+    mean, _ = net(prev, has, masks[key])
+    prev2 = prev.clone()
+    prev2[:, 1] += 3.0
+    mean2, _ = net(prev2, has, masks[key])
+    assert torch.equal(mean[:, 0], mean2[:, 0]) and not torch.allclose(mean[:, 1:], mean2[:, 1:])
+
+
+def test_blocked_state_has_no_effect_on_the_observation() -> None:
+    model = make_model(True).eval()
+    _block(model, "s_to_o", 0, 3)
+    s = torch.randn(2, model.dims.state_dim)
+    s2 = s.clone()
+    s2[:, 3] += 3.0
+    assert torch.equal(model.decode(s), model.decode(s2))
+    s2[:, 2] += 3.0
+    assert not torch.equal(model.decode(s), model.decode(s2))
+
+
+def test_masks_start_dense_and_read_binary_by_the_threshold() -> None:
+    model = make_model(False)
+    probs = model.masks.probs("s_to_s")
+    assert torch.all(probs > 0.9)
+    with torch.no_grad():
+        model.masks.logits["s_to_s"][0, 0] = 0.01   # σ just above 0.5
+        model.masks.logits["s_to_s"][0, 1] = -0.01  # just below
+    binary = model.masks.binary("s_to_s")
+    assert binary[0, 0] == 1 and binary[0, 1] == 0
+    model.train()
+    sample = model.masks.sample()["s_to_s"]
+    assert torch.all((sample > 0) & (sample < 1)) and not torch.equal(sample, binary)
+
+
+def test_gumbel_sigmoid_is_a_relaxed_bernoulli_of_the_edge_probability() -> None:
+    torch.manual_seed(0)
+    logits = torch.full((20000,), 1.0)
+    cold = gumbel_sigmoid(logits, 0.05)
+    edge = torch.sigmoid(torch.tensor(1.0)).item()
+    assert cold.gt(0.5).float().mean().item() == pytest.approx(edge, abs=0.02)
+    warm = gumbel_sigmoid(logits, 1.0)
+    assert warm.sub(0.5).abs().mean() < cold.sub(0.5).abs().mean()  # a higher τ is softer
+
+
+def test_temperature_anneals_linearly_then_stays() -> None:
+    model = make_model(False, mask_tau_start=1.0, mask_tau_end=0.2, mask_anneal_steps=100)
+    assert model.anneal(0) == pytest.approx(1.0)
+    assert model.anneal(50) == pytest.approx(0.6)
+    assert model.anneal(500) == pytest.approx(0.2)
+    assert model.masks.temperature.item() == pytest.approx(0.2)
+    assert linear_temperature(10, 1.0, 0.5, 0) == 0.5
+
+
+def test_freeze_graph_stops_mask_gradients() -> None:
+    model = make_model(False)
+    model.freeze_graph()
+    assert all(not p.requires_grad for p in model.masks.parameters())
+    assert len(model.param_groups()) == 1
+    sample = model.masks.sample()
+    assert all(torch.equal(sample[k], model.masks.binary(k)) for k in sample)
+
+
+def test_without_learned_masks_everything_is_connected_and_costs_nothing() -> None:
+    model = make_model(False, learn_masks=False)
+    assert all(torch.all(m == 1) for m in model.masks.sample().values())
+    assert model.masks.sparsity().item() == 0.0

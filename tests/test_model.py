@@ -1,0 +1,243 @@
+"""The FN-VAE: loss terms and their gradients, both modes through one class, carries, segments."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+from fnvae_helpers import make_batch, make_model, make_spec
+
+from pixel_fans.model import FNVAE, FNVAEConfig
+from pixel_fans.model.losses import smoothness
+
+# Each term must reach these parameter prefixes (its own networks and masks).
+OWNERS = {
+    "rec_obs": ["encoder.", "state_inference.", "decoder.", "masks.logits.s_to_o"],
+    "pred_obs": ["obs_predictor.", "decoder."],
+    "kl_s": ["dynamics.", "state_inference.", "masks.logits.s_to_s", "masks.logits.a_to_s",
+             "masks.logits.theta_s_to_s"],
+    "rec_dyn": ["dynamics.", "masks.logits.s_to_s", "masks.logits.a_to_s",
+                "masks.logits.theta_s_to_s", "change_factors.inference.s."],
+    "pred_dyn": ["obs_predictor.", "change_factors.inference.s."],
+    "rec_rw": ["reward_decoder.", "masks.logits.s_to_r", "masks.logits.a_to_r",
+               "change_factors.inference.r."],
+    "pred_rw": ["reward_predictor.", "change_factors.inference.r."],
+    "kl_theta_s": ["change_factors.inference.s.", "change_factors.dynamics_s.",
+                   "masks.logits.theta_s_to_theta_s"],
+    "kl_theta_r": ["change_factors.inference.r.", "change_factors.dynamics_r.",
+                   "masks.logits.theta_r_to_theta_r"],
+    "sparse": ["masks.logits."],
+    "smooth": ["change_factors.inference.s.", "change_factors.inference.r."],
+}
+# ...and must not reach these (a term that moved them would break Alg. A1's split of updates).
+NOT_OWNERS = {
+    "pred_obs": ["masks."], "pred_dyn": ["masks.", "dynamics."], "pred_rw": ["masks."],
+    "rec_rw": ["dynamics.", "obs_predictor."], "sparse": ["dynamics.", "decoder."],
+    "kl_theta_s": ["reward_decoder."], "kl_theta_r": ["dynamics."],
+}
+PIXEL_TERMS = {"rec_obs", "pred_obs", "kl_s", "rec_rw", "pred_rw", "kl_theta_s", "kl_theta_r",
+               "sparse", "smooth"}
+SYMBOLIC_TERMS = {"rec_dyn", "pred_dyn", "rec_rw", "pred_rw", "kl_theta_s", "kl_theta_r",
+                  "sparse", "smooth"}
+
+
+def _grad_norms(model: FNVAE, prefix: str) -> float:
+    norms = [p.grad.abs().sum().item() for name, p in model.named_parameters()
+             if name.startswith(prefix) and p.grad is not None]
+    return sum(norms)
+
+
+@pytest.mark.parametrize("pixels", [False, True])
+def test_every_term_is_finite_and_reaches_its_own_parameters(pixels: bool) -> None:
+    model = make_model(pixels)
+    batch = make_batch(pixels)
+    names = set(model.loss(batch).terms)
+    assert names == (PIXEL_TERMS if pixels else SYMBOLIC_TERMS)
+    for name in names:
+        model.zero_grad(set_to_none=True)
+        term = model.loss(batch).terms[name]
+        assert torch.isfinite(term), f"{name} = {term}"
+        term.backward()
+        for prefix in OWNERS[name]:
+            assert any(n.startswith(prefix) for n, _ in model.named_parameters()), prefix
+            assert _grad_norms(model, prefix) > 0, f"{name} sends no gradient to {prefix}"
+        for prefix in NOT_OWNERS.get(name, []):
+            assert _grad_norms(model, prefix) == 0, f"{name} leaks gradient into {prefix}"
+
+
+@pytest.mark.parametrize("pixels", [False, True])
+def test_total_is_the_d4_weighted_sum(pixels: bool) -> None:
+    model = make_model(pixels)
+    out = model.loss(make_batch(pixels))
+    t = out.terms
+    obs = ("rec_obs", "pred_obs") if pixels else ("rec_dyn", "pred_dyn")
+    kl = t["kl_theta_s"] + t["kl_theta_r"] + (t["kl_s"] if pixels else 0.0)
+    expected = (0.8 * (t[obs[0]] + t["rec_rw"]) + 0.8 * (t[obs[1]] + t["pred_rw"]) + 0.5 * kl
+                + 0.1 * t["sparse"] + 0.02 * t["smooth"])
+    assert torch.allclose(out.total, expected)
+
+
+def test_sparsity_is_the_weighted_l1_of_the_edge_probabilities() -> None:
+    model = make_model(pixels=True)
+    d, m, p, q = 6, 2, 1, 2  # tiny latent size 6; θ sizes from the spec's names
+    entries = d * d + d * m + d * p + d + m + p * p + q * q + d
+    expected = 0.1 * entries / (1 + math.exp(-3.0))
+    assert model.loss(make_batch(True)).terms["sparse"].item() == pytest.approx(expected, rel=1e-5)
+
+
+def test_pixel_and_symbolic_modes_use_the_same_classes() -> None:
+    sym, pix = make_model(False), make_model(True)
+    assert type(sym) is type(pix) is FNVAE
+    shared = ("masks", "change_factors", "dynamics", "decoder", "obs_predictor",
+              "reward_decoder", "reward_predictor")
+    for name in shared:
+        assert type(getattr(sym, name)) is type(getattr(pix, name)), name
+    assert type(sym.encoder).__name__ == "IdentityEncoder"
+    assert type(pix.encoder).__name__ == "ConvEncoder"
+    assert sym.state_inference is None and pix.state_inference is not None
+    assert sym.dims.state_dim == 4 and pix.dims.state_dim == 6  # observed d vs latent_dim
+
+
+@pytest.mark.parametrize("pixels", [False, True])
+def test_step_by_step_acting_matches_the_sequence_pass(pixels: bool) -> None:
+    model = make_model(pixels, theta_posterior="step").eval()
+    batch = make_batch(pixels, batch=2, steps=6)
+    with torch.no_grad():
+        seq, _ = model.observe(batch)
+    carry = model.initial_carry(2)
+    for t in range(6):
+        prev_a = batch["action"][:, t - 1] if t else torch.zeros(2, 2)
+        prev_r = batch["reward"][:, t - 1] if t else torch.zeros(2)
+        out, carry = model.step(batch["obs"][:, t], prev_a, prev_r, batch["is_first"][:, t],
+                                batch["change_point"][:, t], carry)
+        assert torch.allclose(out.state, seq.states.mean[:, t], atol=1e-5)
+        assert torch.allclose(out.theta_s, seq.factors.theta_s_mean[:, t], atol=1e-5)
+        assert torch.allclose(out.theta_r, seq.factors.theta_r_mean[:, t], atol=1e-5)
+        assert out.theta_s_prior.shape == (2, 1) and out.theta_r_prior.shape == (2, 2)
+
+
+@pytest.mark.parametrize("pixels", [False, True])
+def test_carry_splits_a_sequence_into_chunks(pixels: bool) -> None:
+    model = make_model(pixels).eval()
+    batch = make_batch(pixels, steps=6)
+    first = {k: v[:, :4] for k, v in batch.items()}
+    second = {k: v[:, 4:] for k, v in batch.items()}
+    with torch.no_grad():
+        whole, _ = model.observe(batch)
+        a, carry = model.observe(first)
+        b, _ = model.observe(second, carry)
+    joined = torch.cat([a.factors.theta_r_mean, b.factors.theta_r_mean], 1)
+    assert torch.allclose(joined, whole.factors.theta_r_mean, atol=1e-5)
+    joined = torch.cat([a.states.mean, b.states.mean], 1)
+    assert torch.allclose(joined[:, :3], whole.states.mean[:, :3], atol=1e-5)
+
+
+def test_episode_start_resets_the_history_but_keeps_the_theta_chain() -> None:
+    model = make_model(False).eval()
+    batch = make_batch(False, batch=1, steps=6)
+    other = {k: v.clone() for k, v in batch.items()}
+    other["obs"][:, :3] += 5.0  # a different first episode
+    with torch.no_grad():
+        a, _ = model.observe(batch)
+        b, _ = model.observe(other)
+    history = model.change_factors.inference["s"].history
+    hs = []
+    for out, run in ((a, batch), (b, other)):
+        x = torch.cat([out.features, out.prev_action, torch.zeros(1, 6, 1),
+                       run["change_point"].float().unsqueeze(-1)], -1)
+        zeros = torch.zeros(1, history.hidden_size)
+        hs.append(history.scan(x, run["is_first"], zeros, zeros)[0])
+    assert torch.equal(hs[0][:, 3:], hs[1][:, 3:])  # the LSTM forgot episode one at is_first
+    assert not torch.allclose(hs[0][:, :3], hs[1][:, :3])
+    # ...but θ_{m-1} carries it: the second episode is conditioned on the first one's θ
+    track_a, track_b = a.factors.tracks["s"], b.factors.tracks["s"]
+    assert torch.equal(track_a.prev[:, 3], track_a.mean[:, 2])
+    assert not torch.allclose(track_a.mean[:, 3:], track_b.mean[:, 3:])
+    assert track_a.has_prev[:, 3].all() and not track_a.has_prev[:, 0].any()
+
+
+def test_discrete_theta_is_held_between_change_points_and_continuous_moves_each_step() -> None:
+    model = make_model(False).train()
+    out = model.loss(make_batch(False, steps=6)).output.factors
+    theta = out.theta_s[:, :, 0]
+    assert torch.equal(theta[:, 0], theta[:, 2]) and torch.equal(theta[:, 3], theta[:, 5])
+    assert not torch.equal(theta[:, 2], theta[:, 3])
+    assert out.kl_rows[:, [2, 5]].all() and not out.kl_rows[:, [0, 1, 3, 4]].any()
+    cont = model.loss(make_batch(False, steps=6, continuous=True)).output.factors
+    assert cont.kl_rows.all()
+    assert torch.equal(cont.theta_s, cont.tracks["s"].sample)
+
+
+def test_mixed_encoder_is_one_inference_network() -> None:
+    model = make_model(True, mixed_theta_encoder=True)
+    assert list(model.change_factors.inference) == ["sr"]
+    out = model.loss(make_batch(True))
+    assert torch.isfinite(out.total) and set(out.terms) == PIXEL_TERMS
+    assert out.output.factors.theta_s.shape[-1] == 1 and out.output.factors.theta_r.shape[-1] == 2
+
+
+@pytest.mark.parametrize("kind", ["plain", "ma", "ema"])
+def test_smoothness_variants(kind: str) -> None:
+    theta = torch.tensor([[[0.0], [1.0], [3.0]]])
+    # plain: |1-0|, |3-1|; ma(2): |1-0|, |3-0.5|; ema(0.5): v0 = 0, v1 = 0.5 → |1-0|, |3-0.5|
+    expected = {"plain": 1.5, "ma": 1.75, "ema": 1.75}[kind]
+    assert smoothness(theta, kind, window=2, beta=0.5).item() == pytest.approx(expected)
+    model = make_model(False, smoothness=kind)
+    assert torch.isfinite(model.loss(make_batch(False)).terms["smooth"])
+
+
+def test_bad_batches_say_what_to_fix() -> None:
+    model = make_model(True)
+    batch = make_batch(True)
+    with pytest.raises(ValueError, match="lacks"):
+        model.loss({k: v for k, v in batch.items() if k != "change_point"})
+    with pytest.raises(ValueError, match="expected"):
+        model.loss({**batch, "action": batch["action"][..., :1]})
+    with pytest.raises(ValueError, match="uint8"):
+        model.loss({**batch, "obs": batch["obs"].float()})
+    with pytest.raises(ValueError, match="bool"):
+        model.loss({**batch, "is_first": batch["is_first"].int()})
+
+
+def test_config_defaults_are_the_appendix_values() -> None:
+    cfg = FNVAEConfig()
+    ks = (cfg.k_rec, cfg.k_pred, cfg.k_kl, cfg.k_sparse, cfg.k_smooth)
+    assert ks == (0.8, 0.8, 0.5, 0.1, 0.02)
+    weights = (cfg.w_s_s, cfg.w_a_s, cfg.w_theta_s_s, cfg.w_s_r, cfg.w_a_r,
+               cfg.w_theta_s_theta_s, cfg.w_theta_r_theta_r, cfg.w_s_o)
+    assert all(w == 0.1 for w in weights)
+    assert cfg.latent_dim == 40 and cfg.lstm_hidden == 256 and cfg.inference_hidden == 256
+    assert cfg.cf_dynamics_hidden == 512 and cfg.decoder_hidden == 512
+    assert cfg.cnn_filters == (32, 64, 128, 256, 256) and cfg.cnn_kernels == (5, 3, 3, 3, 4)
+    with pytest.raises(ValueError, match="smoothness"):
+        FNVAEConfig(smoothness="wiggly")
+    model = FNVAE(make_spec(True), FNVAEConfig(latent_dim=40))
+    assert model.dims.state_dim == 40 and model.dims.theta_r_dim == 2
+
+
+def test_repr_lists_parts_and_parameter_counts() -> None:
+    model = make_model(True)
+    text = repr(model)
+    for name, module in model.named_children():
+        count = sum(p.numel() for p in module.parameters())
+        assert name in text and f"{count:,}" in text
+    assert f"params={sum(p.numel() for p in model.parameters()):,}" in text
+
+
+def test_param_groups_give_masks_their_own_learning_rate() -> None:
+    model = make_model(False)
+    groups = model.param_groups()
+    assert [g["lr"] for g in groups] == [3e-4, 1e-2]
+    counted = sum(p.numel() for g in groups for p in g["params"])  # type: ignore[attr-defined]
+    assert counted == sum(p.numel() for p in model.parameters())
+
+
+def test_normalization_from_a_batch() -> None:
+    model = make_model(False)
+    batch = make_batch(False, batch=4, steps=6)
+    batch["reward"] = batch["reward"] * 10 + 3
+    model.fit_normalization(batch)
+    assert model.reward_loc.item() == pytest.approx(batch["reward"].mean().item(), rel=1e-5)
+    normed = model.encode(batch["obs"])
+    assert normed.flatten(0, 1).mean(0).abs().max().item() < 1e-5

@@ -1,0 +1,91 @@
+"""End-to-end training runs with the debug preset: every method, pixels and symbolic, gym tasks,
+determinism and resume."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from pixel_fans.config import TrainConfig, preset_defaults
+from pixel_fans.train import parse_config
+from pixel_fans.trainer import run
+
+SYMBOLIC = "half_cheetah_wind_aep"
+
+
+def debug_config(tmp_path: Path, name: str = "run", **overrides) -> TrainConfig:
+    values = preset_defaults("debug")
+    values.update({"run_dir": str(tmp_path / name), "no_rerun": True, **overrides})
+    return TrainConfig(**values)
+
+
+def metrics(run_dir: Path) -> list[dict]:
+    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    return [{k: v for k, v in row.items() if not k.startswith("perf/")} for row in rows]
+
+
+def test_pixel_sawyer_peg_writes_everything(tmp_path: Path) -> None:
+    config = debug_config(tmp_path, task="sawyer_peg", pixels=True, no_rerun=False)
+    summary = run(config)
+    run_dir = tmp_path / "run"
+    assert {"config.json", "metrics.jsonl", "graph.json", "recording.rrd"} <= {
+        p.name for p in run_dir.iterdir()}
+    assert list((run_dir / "checkpoints").glob("step_*.pt"))
+    graph = json.loads((run_dir / "graph.json").read_text())
+    assert "s->o" in graph["masks"] and isinstance(graph["s_min"], list)
+    assert set(summary) >= {"eval/return", "eval/success"}
+    keys = {key for row in metrics(run_dir) for key in row}
+    assert {"train/episode_return", "train/success", "eval/return", "loss/rec_obs",
+            "sac/alpha"} <= keys
+    assert TrainConfig.from_json((run_dir / "config.json").read_text()).pixels is True
+
+
+@pytest.mark.parametrize("method", ["fans", "sac", "oracle"])
+def test_each_method_trains_on_a_symbolic_task(tmp_path: Path, method: str) -> None:
+    summary = run(debug_config(tmp_path, task=SYMBOLIC, pixels=False, method=method))
+    assert summary["eval/return"] < 0  # velocity tracking: always negative
+    keys = {key for row in metrics(tmp_path / "run") for key in row}
+    assert ("loss/rec_dyn" in keys) == (method == "fans")
+    assert (tmp_path / "run" / "graph.json").exists() == (method == "fans")
+
+
+def test_any_gymnasium_box_env(tmp_path: Path) -> None:
+    summary = run(debug_config(tmp_path, task="gym:Pendulum-v1", total_steps=200,
+                               eval_every=0, init_episodes=1, start_steps=100))
+    assert summary["eval/return"] < 0
+
+
+@pytest.mark.parametrize("switch", ["no_smoothness", "no_masks", "no_compact", "no_sparsity",
+                                    "mixed_theta"])
+def test_ablation_switches(tmp_path: Path, switch: str) -> None:
+    run(debug_config(tmp_path, task=SYMBOLIC, pixels=False, total_steps=50, eval_every=0,
+                     **{switch: True}))
+    graph = json.loads((tmp_path / "run" / "graph.json").read_text())
+    if switch == "no_masks":
+        assert all(v == 1 for mask in graph["masks"].values() for row in mask["values"]
+                   for v in row)
+
+
+def test_same_seed_same_metrics(tmp_path: Path) -> None:
+    run(debug_config(tmp_path, "a", task=SYMBOLIC, pixels=False))
+    run(debug_config(tmp_path, "b", task=SYMBOLIC, pixels=False))
+    assert metrics(tmp_path / "a") == metrics(tmp_path / "b")
+
+
+def test_resume_gives_the_same_metrics_as_a_straight_run(tmp_path: Path) -> None:
+    straight = debug_config(tmp_path, "straight", task=SYMBOLIC, pixels=False)
+    run(straight)
+    halves = debug_config(tmp_path, "halves", task=SYMBOLIC, pixels=False)
+    run(halves, stop_after=50)
+    assert len(metrics(tmp_path / "halves")) < len(metrics(tmp_path / "straight"))
+    run(TrainConfig(**{**preset_defaults("debug"), "resume": str(tmp_path / "halves")}))
+    assert metrics(tmp_path / "halves") == metrics(tmp_path / "straight")
+
+
+def test_cli_presets_and_flags() -> None:
+    config = parse_config(["--preset", "debug", "--task", "sawyer_reach", "--symbolic",
+                           "--total-steps", "7", "--no-rerun"])
+    assert (config.preset, config.task, config.pixels, config.total_steps) == (
+        "debug", "sawyer_reach", False, 7)
+    assert config.image_size == preset_defaults("debug")["image_size"]
+    assert parse_config(["--pixels"]).pixels is True
