@@ -122,4 +122,5 @@ def load_latest(run_dir: Path) -> tuple[dict[str, Any], Path]:
             warnings.warn(f"checkpoint {path.name} is unreadable ({type(error).__name__}: "
                           f"{str(error)[:120]}); falling back to the previous one", stacklevel=2)
     raise NoCheckpoint(f"{run_dir} holds no readable checkpoint in {CHECKPOINT_DIR}/; "
-                       "start a new run without --resume")
+                       "start a new run with another --run-dir (or delete "
+                       f"{run_dir / CHECKPOINT_DIR} first)")

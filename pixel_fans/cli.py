@@ -58,6 +58,19 @@ def _parse_bool(text: str) -> bool:
     raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
 
 
+class BooleanFlag(argparse.BooleanOptionalAction):
+    """`--flag` sets True and `--no-flag` False, also for fields named `no_*`.
+
+    argparse's own action reads every option that starts with `--no-` as False, so for a field
+    `no_masks` it made `--no-masks` mean False (masks on) and `--no-rerun` keep the recording.
+    """
+
+    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
+                 values: Any, option_string: str | None = None) -> None:
+        if option_string in self.option_strings:
+            setattr(namespace, self.dest, option_string == self.option_strings[0])
+
+
 def add_dataclass_arguments(parser: argparse.ArgumentParser, cls: type,
                             defaults: Mapping[str, Any], skip: Sequence[str] = ()) -> None:
     """One flag per field of `cls` (booleans get `--flag` / `--no-flag`)."""
@@ -70,7 +83,7 @@ def add_dataclass_arguments(parser: argparse.ArgumentParser, cls: type,
         help_text = f"{docs.get(field.name, '')} (default: {defaults[field.name]})"
         if kind is bool:
             parser.add_argument(_flag(field.name), dest=field.name,
-                                action=argparse.BooleanOptionalAction,
+                                action=BooleanFlag,
                                 default=defaults[field.name], help=help_text)
             continue
         choices = typing.get_args(kind) if typing.get_origin(kind) is typing.Literal else None

@@ -27,7 +27,13 @@ class RunLogger:
         self.total_steps = total_steps
         self.recorder = recorder
         self._stream = stream if stream is not None else sys.stderr
-        self._file = open(run_dir / METRICS_FILE, "a", encoding="utf-8")  # noqa: SIM115
+        path = run_dir / METRICS_FILE
+        self._file = open(path, "a", encoding="utf-8")  # noqa: SIM115
+        if _ends_mid_line(path):
+            # A crash cut the last row short: keep it as it is and start the next on a new line,
+            # so the rows appended by a resumed run stay readable.
+            self._file.write("\n")
+            self._file.flush()
         self._last_time = time.perf_counter()
         self._last_step: int | None = None
         self._latest: dict[str, float] = {}
@@ -42,7 +48,8 @@ class RunLogger:
         self._file.flush()
         self._latest.update({k: v for k, v in row.items() if k != "step" and v is not None})
         if self.recorder is not None:
-            self.recorder.log_scalars({k: v for k, v in row.items() if k != "step"})
+            self.recorder.log_scalars({k: v for k, v in row.items()
+                                       if k != "step" and v is not None})
 
     def steps_per_second(self, step: int) -> float:
         """Env steps per second since the previous call (wall clock; kept out of metrics)."""
@@ -74,3 +81,13 @@ class RunLogger:
         if self.recorder is not None:
             self.recorder.close()
             self.recorder = None
+
+
+def _ends_mid_line(path: Path) -> bool:
+    """Whether the file's last byte is something other than a newline."""
+    with open(path, "rb") as handle:
+        handle.seek(0, 2)
+        if handle.tell() == 0:
+            return False
+        handle.seek(-1, 2)
+        return handle.read(1) != b"\n"

@@ -1,4 +1,5 @@
-"""Checks before any training starts: config values, device, run directory, resume target.
+"""Checks before any training starts: config values, device, run directory, resume target,
+off-screen rendering.
 
 Each problem raises `UsageError` with one line that says what to do; `python -m pixel_fans.train`
 prints it and exits 2, before anything is written or trained.
@@ -7,8 +8,10 @@ prints it and exits 2, before anything is written or trained.
 from __future__ import annotations
 
 import dataclasses
+import errno
 import importlib
 import os
+import sys
 import tempfile
 from pathlib import Path
 
@@ -17,7 +20,9 @@ import torch
 from pixel_fans.checkpoint import checkpoint_paths
 from pixel_fans.config import TrainConfig
 from pixel_fans.encoders.cnn import MIN_IMAGE_SIZE, conv_geometry
-from pixel_fans.envs.registry import GYM_PREFIX, get_task
+from pixel_fans.envs.registry import GYM_PREFIX, UnknownTask, get_task
+from pixel_fans.envs.rendering import RenderingUnavailable, probe_offscreen
+from pixel_fans.envs.spec import EnvSpec
 
 
 class UsageError(ValueError):
@@ -39,7 +44,10 @@ def resolve_pixels(config: TrainConfig) -> bool:
         if config.pixels:
             raise UsageError(f"{config.task} has no pixel observations here; drop --pixels")
         return False
-    entry = get_task(config.task)
+    try:
+        entry = get_task(config.task)
+    except UnknownTask as error:
+        raise UsageError(str(error)) from error
     return entry.pixels_default if config.pixels is None else config.pixels
 
 
@@ -71,18 +79,47 @@ def check_values(config: TrainConfig, pixels: bool) -> None:
             raise UsageError(f"--env-module {config.env_module}: {error}") from error
 
 
-def _check_writable(folder: Path) -> None:
+def check_writable(folder: Path) -> None:
+    """That `folder` can be written (or created), without leaving anything behind.
+
+    Tried for real (a temporary file in it, or a temporary folder in its nearest existing parent)
+    because permission bits say nothing for root, a read-only mount or a path under a file.
+    """
+    existing = folder
+    while not existing.exists() and existing != existing.parent:
+        existing = existing.parent
     try:
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=folder, prefix=".write-check-"):
-            pass
+        if existing == folder and folder.is_dir():
+            with tempfile.NamedTemporaryFile(dir=folder, prefix=".write-check-"):
+                pass
+        elif existing.is_dir():
+            os.rmdir(tempfile.mkdtemp(dir=existing, prefix=".write-check-"))
+        else:
+            raise NotADirectoryError(errno.ENOTDIR, os.strerror(errno.ENOTDIR), str(existing))
     except OSError as error:
-        raise UsageError(f"run dir {folder} is not writable ({error.strerror}); "
-                         "choose another with --run-dir") from error
+        raise UsageError(f"run dir {folder} is not writable ({error.strerror}: "
+                         f"{error.filename or existing}); choose another with --run-dir") from error
+
+
+def check_rendering(spec: EnvSpec) -> None:
+    """Pixel tasks on MuJoCo: one tiny off-screen render now, before anything is written.
+
+    Envs create their camera at the first observation; without this a missing GL backend would
+    surface only after the run dir, config and metrics file exist. MuJoCo is in `sys.modules`
+    exactly when the task's suite (Meta-World, gymnasium MuJoCo, robosuite) is MuJoCo-based.
+    """
+    if spec.pixels and "mujoco" in sys.modules:
+        try:
+            probe_offscreen()
+        except RenderingUnavailable as error:
+            raise UsageError(str(error)) from error
 
 
 def prepare_run(config: TrainConfig) -> tuple[TrainConfig, Path, bool]:
-    """`(config, run_dir, resuming)`: the saved config when resuming, else this one."""
+    """`(config, run_dir, resuming)`: the saved config when resuming, else this one.
+
+    Nothing is created here: the trainer makes the run dir once every check has passed.
+    """
     if config.resume:
         run_dir = Path(config.resume)
         saved = run_dir / "config.json"
@@ -91,12 +128,12 @@ def prepare_run(config: TrainConfig) -> tuple[TrainConfig, Path, bool]:
                              "checkpoints/); start a new run without --resume")
         resumed = TrainConfig.from_json(saved.read_text())
         resumed = dataclasses.replace(resumed, resume=str(run_dir), run_dir=str(run_dir))
-        _check_writable(run_dir)
+        check_writable(run_dir)
         return resumed, run_dir, True
     run_dir = Path(config.run_dir or os.path.join(
         "runs", f"{config.task.replace(':', '_')}-{config.method}-{config.seed}"))
     if checkpoint_paths(run_dir):
         raise UsageError(f"{run_dir} already holds a run; continue it with --resume {run_dir} "
                          "or pick another --run-dir")
-    _check_writable(run_dir)
+    check_writable(run_dir)
     return dataclasses.replace(config, run_dir=str(run_dir)), run_dir, False

@@ -1,15 +1,20 @@
 """`python -m pixel_fans.train`: parse the flags, check them, and call `run()`.
 
 Everything that trains lives in `pixel_fans.trainer`; this file only turns a command line into a
-`TrainConfig` (flags over the preset's defaults over the dataclass defaults) and reports bad input
-as one line with exit status 2.
+`TrainConfig` (flags over the preset's defaults over the dataclass defaults) and turns the errors
+a user can act on into one line on stderr (docs/troubleshooting.md lists them). Exit status:
+0 done; 2 bad input or setup (flags, task, GL backend, run dir, resume target, a refused
+checkpoint); 3 training stopped on non-finite updates; 130 / 143 SIGINT / SIGTERM (checkpoint
+written); 1 and a traceback only for a bug.
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from collections.abc import Sequence
+from typing import NoReturn
 
 import torch
 
@@ -17,6 +22,15 @@ from pixel_fans.cli import add_dataclass_arguments, dataclass_from_namespace
 from pixel_fans.config import PRESETS, TrainConfig, preset_defaults
 
 USAGE_ERROR = 2
+DIVERGED = 3
+PROG = "python -m pixel_fans.train"
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An argparse parser whose errors are one line (argparse prints the whole usage first)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(USAGE_ERROR, f"pixel_fans.train: error: {message} (see --help)\n")
 
 
 def default_preset() -> str:
@@ -25,8 +39,8 @@ def default_preset() -> str:
 
 
 def build_parser(preset: str) -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="python -m pixel_fans.train",
+    parser = OneLineParser(
+        prog=PROG,
         description="Train FANS-RL (or the SAC / Oracle baselines) on a non-stationary task.",
         epilog=f"presets: {', '.join(PRESETS)}; `python -m pixel_fans.envs` lists the tasks.",
     )
@@ -39,7 +53,7 @@ def build_parser(preset: str) -> argparse.ArgumentParser:
 def parse_config(argv: Sequence[str] | None = None) -> TrainConfig:
     """The `TrainConfig` of a command line (the preset is read first: it sets the defaults)."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    first = argparse.ArgumentParser(add_help=False)
+    first = OneLineParser(prog=PROG, add_help=False)
     first.add_argument("--preset", choices=list(PRESETS), default=default_preset())
     preset = first.parse_known_args(argv)[0].preset
     namespace = build_parser(preset).parse_args(argv)
@@ -48,19 +62,29 @@ def parse_config(argv: Sequence[str] | None = None) -> TrainConfig:
 
 def main(argv: Sequence[str] | None = None) -> int:
     config = parse_config(argv)
-    from pixel_fans.interrupts import RunInterrupted
+    from pixel_fans.checkpoint import NoCheckpoint, UnsafeCheckpoint
+    from pixel_fans.envs.rendering import RenderingUnavailable
+    from pixel_fans.interrupts import EXIT_CODES, RunInterrupted
     from pixel_fans.run_setup import UsageError
-    from pixel_fans.trainer import run
+    from pixel_fans.trainer import TrainingDiverged, run
 
     try:
         run(config)
-    except UsageError as error:
-        print(f"pixel_fans.train: error: {error}", file=sys.stderr)
-        return USAGE_ERROR
+    except (UsageError, RenderingUnavailable, NoCheckpoint, UnsafeCheckpoint) as error:
+        return _fail(f"error: {error}", USAGE_ERROR)
+    except TrainingDiverged as error:
+        return _fail(f"error: {error}", DIVERGED)
     except RunInterrupted as interrupt:
-        print(f"pixel_fans.train: {interrupt}", file=sys.stderr)
-        return interrupt.exit_code
+        return _fail(str(interrupt), interrupt.exit_code)
+    except KeyboardInterrupt:  # a second Ctrl-C while the first one's checkpoint was pending
+        return _fail("interrupted twice: stopped at once, without a new checkpoint (the last "
+                     "one written is kept)", EXIT_CODES[signal.SIGINT])
     return 0
+
+
+def _fail(message: str, code: int) -> int:
+    print(f"pixel_fans.train: {message}", file=sys.stderr, flush=True)
+    return code
 
 
 if __name__ == "__main__":

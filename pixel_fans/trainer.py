@@ -23,7 +23,7 @@ import torch
 
 from pixel_fans.acting import Percept, Perception, change_point
 from pixel_fans.agent import SAC, ReplayBuffer, SACBatch, SACConfig
-from pixel_fans.checkpoint import load_latest, save_checkpoint
+from pixel_fans.checkpoint import checkpoint_paths, load_latest, save_checkpoint
 from pixel_fans.config import TrainConfig, save_config
 from pixel_fans.envs import make_env
 from pixel_fans.envs.base import NonStationaryEnv
@@ -36,6 +36,7 @@ from pixel_fans.model_training import ModelUpdater, build_model, to_model_batch
 from pixel_fans.run_logging import RunLogger
 from pixel_fans.run_setup import (
     UsageError,
+    check_rendering,
     check_values,
     prepare_run,
     resolve_device,
@@ -45,7 +46,12 @@ from pixel_fans.seeding import derive_seed, seed_everything
 from pixel_fans.viz.model_views import build_recorder, log_step_views
 
 MAX_SKIPPED_UPDATES = 20
-"""Non-finite model updates in a row after which the run stops (the last checkpoint is kept)."""
+"""Non-finite model (or SAC) updates in a row after which the run stops (the last checkpoint is
+kept)."""
+
+
+class TrainingDiverged(RuntimeError):
+    """`MAX_SKIPPED_UPDATES` non-finite updates in a row: the run stopped (one line, exit 3)."""
 
 
 class Trainer:
@@ -198,6 +204,10 @@ class Trainer:
                              theta_true[None])
         return self.sac.act(inputs, deterministic=deterministic)[0].cpu().numpy()
 
+    def policy_action(self, percept: Percept, theta_true: np.ndarray) -> np.ndarray:
+        """The deterministic policy's action in [-1, 1], as evaluation takes it (for replays)."""
+        return self._act(percept, theta_true, deterministic=True)
+
     def _sac_update(self) -> dict[str, float]:
         assert self.inputs is not None and self.sac is not None
         batch = self.replay.sample_transitions(self.config.sac_batch, self.rng)
@@ -206,8 +216,10 @@ class Trainer:
                           batch["theta_true"])
         nxt = self.inputs(batch[f"next_{key}"], batch.get("next_theta_s"),
                           batch.get("next_theta_r"), batch["next_theta_true"])
-        return self.sac.update(SACBatch(now, batch["action"], batch["reward"], nxt,
-                                        batch["terminated"]))
+        values = self.sac.update(SACBatch(now, batch["action"], batch["reward"], nxt,
+                                          batch["terminated"]))
+        self._check_skipped()
+        return values
 
     def _model_update(self) -> dict[str, float]:
         assert self.updater is not None
@@ -218,11 +230,20 @@ class Trainer:
         return values
 
     def _check_skipped(self) -> None:
-        if self.updater is not None and self.updater.skipped_in_row >= MAX_SKIPPED_UPDATES:
-            raise RuntimeError(
-                f"{MAX_SKIPPED_UPDATES} model updates in a row had non-finite losses or "
-                f"gradients; stopped, the last good checkpoint in {self.run_dir} is kept "
-                "(lower the learning rate or check the rewards)")
+        """Stop with `TrainingDiverged` once the model or SAC skipped too many in a row."""
+        parts: dict[str, ModelUpdater | SAC | None] = {"model": self.updater, "SAC": self.sac}
+        for name, part in parts.items():
+            if part is None or part.skipped_in_row < MAX_SKIPPED_UPDATES:
+                continue
+            self._log({f"{key.lower()}/skipped_updates": float(other.skipped_total)
+                       for key, other in parts.items() if other is not None})
+            kept = checkpoint_paths(self.run_dir)
+            where = (f"the last good checkpoint {kept[0]} is kept" if kept
+                     else "no checkpoint had been written yet")
+            raise TrainingDiverged(
+                f"stopped at step {self.step}: {MAX_SKIPPED_UPDATES} {name} updates in a row "
+                f"had non-finite losses or gradients (skipped); {where}; check the rewards and "
+                "observations for huge or non-finite values")
 
     def learn(self, stop: StopRequest, stop_after: int | None) -> None:
         """Alg. A2 lines 8-27, until `total_steps` policy steps (or a stop)."""
@@ -295,6 +316,12 @@ class Trainer:
         values = {"train/episode_return": episode_return, "train/episode_length": float(length)}
         if "success" in info:
             values["train/success"] = float(success)
+        if info.get("sim_unstable"):
+            values["train/sim_unstable"] = 1.0
+            warnings.warn("the simulator became unstable (non-finite state or reward): the "
+                          "episode ended early and training goes on; each such episode is "
+                          "logged as train/sim_unstable in metrics.jsonl", RuntimeWarning,
+                          stacklevel=2)  # one fixed text, so Python shows it once per run
         for name, value in info.get("theta", {}).items():
             values[f"theta_true/{name}"] = float(value)
         self._log(values)
@@ -393,21 +420,23 @@ def run(config: TrainConfig, *, stop_after: int | None = None) -> dict[str, floa
         torch.set_num_threads(config.threads)
     seed_everything(config.seed)
     trainer = Trainer(config, run_dir, device)
-    state = None
-    if resuming:
-        state, path = load_latest(run_dir)
-        if state.get("mid_episode"):
-            warnings.warn(f"{path.name} was written mid-episode: that episode restarts",
-                          stacklevel=2)
-    else:
-        save_config(config, run_dir)
-    recorder = build_recorder(config, trainer.spec, run_dir, trainer.model)
-    trainer.logger = RunLogger(run_dir, config.total_steps, recorder)
-    print(f"pixel_fans: {config.task} ({'pixels' if trainer.spec.pixels else 'symbolic'}), "
-          f"method {config.method}, preset {config.preset}, device {device}, "
-          f"{config.init_episodes} init episodes + {config.total_steps} steps, run dir {run_dir}",
-          flush=True)
     try:
+        check_rendering(trainer.spec)
+        state = None
+        if resuming:
+            state, path = load_latest(run_dir)
+            if state.get("mid_episode"):
+                warnings.warn(f"{path.name} was written mid-episode: that episode restarts",
+                              stacklevel=2)
+        else:
+            run_dir.mkdir(parents=True, exist_ok=True)
+            save_config(config, run_dir)
+        recorder = build_recorder(config, trainer.spec, run_dir, trainer.model)
+        trainer.logger = RunLogger(run_dir, config.total_steps, recorder)
+        print(f"pixel_fans: {config.task} ({'pixels' if trainer.spec.pixels else 'symbolic'}), "
+              f"method {config.method}, preset {config.preset}, device {device}, "
+              f"{config.init_episodes} init episodes + {config.total_steps} steps, "
+              f"run dir {run_dir}", flush=True)
         with stop_on_signals() as stop:
             if state is not None:
                 trainer.restore(state)
@@ -433,4 +462,4 @@ def run(config: TrainConfig, *, stop_after: int | None = None) -> dict[str, floa
         trainer.close()
 
 
-__all__ = ["RunInterrupted", "Trainer", "run"]
+__all__ = ["RunInterrupted", "Trainer", "TrainingDiverged", "run"]

@@ -161,6 +161,8 @@ class SAC:
         self.generator = torch.Generator(device=self.device)
         self.generator.manual_seed(seed)
         self.updates = 0
+        self.skipped_in_row = 0
+        self.skipped_total = 0
 
     def __repr__(self) -> str:
         def count(module: nn.Module) -> int:
@@ -219,6 +221,8 @@ class SAC:
         critic_loss = 0.5 * (F.mse_loss(q1, target) + F.mse_loss(q2, target))
         self.critic_optim.zero_grad(set_to_none=True)
         critic_loss.backward()
+        if not _finite(critic_loss, self.critic):
+            return self._skip()
         self.critic_optim.step()
 
         self.critic.requires_grad_(False)  # the actor's loss moves only the actor
@@ -226,8 +230,10 @@ class SAC:
         actor_loss = (alpha * log_prob - torch.min(*self.critic(x, new_action))).mean()
         self.actor_optim.zero_grad(set_to_none=True)
         actor_loss.backward()
-        self.actor_optim.step()
         self.critic.requires_grad_(True)
+        if not _finite(actor_loss, self.actor):
+            return self._skip()
+        self.actor_optim.step()
 
         log_prob = log_prob.detach()
         alpha_loss = -(self.log_alpha * (log_prob + self.target_entropy)).mean()
@@ -241,11 +247,21 @@ class SAC:
                                    strict=True):
                 target_p.lerp_(p, cfg.tau)
         self.updates += 1
+        self.skipped_in_row = 0
         values = torch.stack([critic_loss.detach(), actor_loss.detach(), alpha_loss.detach(),
                               self.log_alpha.detach().exp(), -log_prob.mean(),
                               q1.detach().mean(), target.mean()]).tolist()  # one device sync
         names = ("critic_loss", "actor_loss", "alpha_loss", "alpha", "entropy", "q", "q_target")
         return {f"sac/{name}": float(v) for name, v in zip(names, values, strict=True)}
+
+    def _skip(self) -> dict[str, float]:
+        """Drop a non-finite update (its gradients) and count it; the networks stay as they were
+        (a critic step already taken in this update stays: it was finite)."""
+        self.critic_optim.zero_grad(set_to_none=True)
+        self.actor_optim.zero_grad(set_to_none=True)
+        self.skipped_in_row += 1
+        self.skipped_total += 1
+        return {"sac/skipped_updates": float(self.skipped_total)}
 
     def state_dict(self) -> dict[str, Any]:
         """Networks, targets, log α, the three optimisers, the action RNG and the update count."""
@@ -263,6 +279,7 @@ class SAC:
             "generator": self.generator.get_state(),
             "generator_device": self.device.type,
             "updates": self.updates,
+            "skipped_total": self.skipped_total,
         }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
@@ -288,3 +305,11 @@ class SAC:
                           f"be restored on {self.device.type}; it keeps its current state",
                           stacklevel=2)
         self.updates = int(state["updates"])
+        self.skipped_total = int(state.get("skipped_total", 0))
+
+
+def _finite(loss: torch.Tensor, module: nn.Module) -> bool:
+    """Whether `loss` and the gradients it left on `module` are all finite (one device sync)."""
+    grads = [p.grad for p in module.parameters() if p.grad is not None]
+    norm = torch.nn.utils.get_total_norm(grads) if grads else loss.new_zeros(())
+    return bool(torch.isfinite(loss) & torch.isfinite(norm))

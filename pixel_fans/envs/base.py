@@ -90,6 +90,8 @@ class NonStationaryEnv(gym.Env[np.ndarray, np.ndarray], abc.ABC):
         self.theta: dict[str, float] = {}
         self._factor_rng: np.random.Generator | None = None
         self._frames: collections.deque[np.ndarray] = collections.deque(maxlen=self.frame_stack)
+        self._last_obs: np.ndarray = np.zeros(self.observation_space.shape or (),
+                                              self.observation_space.dtype)
 
     # --- hooks a task implements -------------------------------------------------------------
 
@@ -147,7 +149,8 @@ class NonStationaryEnv(gym.Env[np.ndarray, np.ndarray], abc.ABC):
         self._reset_sim(self.np_random)
         self._apply_theta(self.theta)
         info = self._task_info()
-        return self._observe(new_episode=True), self._info(info)
+        self._last_obs = self._observe(new_episode=True)
+        return self._last_obs, self._info(info)
 
     def step(
         self, action: np.ndarray
@@ -165,12 +168,15 @@ class NonStationaryEnv(gym.Env[np.ndarray, np.ndarray], abc.ABC):
         self.episode_step += 1
         state = self._state()
         terminated = self._terminated()
-        if not np.all(np.isfinite(state)) or not np.isfinite(reward):
-            # A simulator instability ends the episode; the trainer logs it and goes on.
+        unstable = not np.all(np.isfinite(state)) or not np.isfinite(reward)
+        if unstable:
+            # A simulator instability ends the episode; the trainer logs it and goes on. The
+            # last finite observation stands in, so nothing non-finite reaches replay or a loss.
             terminated, reward = True, 0.0
             info["sim_unstable"] = True
         truncated = self.episode_step >= self.episode_length
-        obs = self._observe(new_episode=False)
+        obs = self._last_obs if unstable else self._observe(new_episode=False)
+        self._last_obs = obs
         return obs, float(reward), terminated, truncated, self._info(info)
 
     def render(self) -> np.ndarray:

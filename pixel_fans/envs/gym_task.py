@@ -25,6 +25,7 @@ class GymTask(gym.Wrapper[np.ndarray, np.ndarray, np.ndarray, np.ndarray]):
         self.initial_seed = seed
         self.episode = -1
         self.global_step = 0
+        self._last_obs = np.zeros(env.observation_space.shape or (), np.float32)
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -36,12 +37,22 @@ class GymTask(gym.Wrapper[np.ndarray, np.ndarray, np.ndarray, np.ndarray]):
         else:
             self.episode += 1
         obs, info = self.env.reset(seed=seed, options=options)
-        return np.asarray(obs, dtype=np.float32), self._info(info)
+        self._last_obs = np.asarray(obs, dtype=np.float32)
+        return self._last_obs, self._info(info)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, Any, bool, bool, dict[str, Any]]:
+        """As `NonStationaryEnv.step`: a non-finite observation or reward (a simulator that blew
+        up) ends the episode with reward 0, the last finite observation and
+        `info["sim_unstable"]`, so the trainer logs it and nothing non-finite reaches replay."""
         obs, reward, terminated, truncated, info = self.env.step(action)
         self.global_step += 1
-        return np.asarray(obs, np.float32), float(reward), terminated, truncated, self._info(info)
+        obs = np.asarray(obs, np.float32)
+        reward = float(reward)
+        if not (np.all(np.isfinite(obs)) and np.isfinite(reward)):
+            obs, reward, terminated, info = self._last_obs, 0.0, True, {**info,
+                                                                       "sim_unstable": True}
+        self._last_obs = obs
+        return obs, reward, terminated, truncated, self._info(info)
 
     def _info(self, info: dict[str, Any]) -> dict[str, Any]:
         return {**info, "theta": {}, "episode": self.episode, "global_step": self.global_step}

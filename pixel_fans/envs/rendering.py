@@ -12,8 +12,10 @@ from __future__ import annotations
 import atexit
 import ctypes
 import ctypes.util
+import gc
 import os
 import sys
+import traceback
 import weakref
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -82,13 +84,55 @@ def select_gl_backend() -> str | None:
 
 
 def _unavailable_message(error: Exception) -> str:
-    backend = os.environ.get("MUJOCO_GL", "none found")
-    packages = " or ".join(package for _lib, package in GL_BACKENDS.values())
+    """One line: the backend tried, why it failed, the Debian package of each backend."""
+    backend = os.environ.get("MUJOCO_GL")
+    tried = f"MUJOCO_GL={backend}" if backend else "MUJOCO_GL unset (no EGL or OSMesa library)"
+    reason = " ".join(str(error).split())
+    hints = [f"MUJOCO_GL={name} needs the Debian package {package}"
+             for name, (_library, package) in GL_BACKENDS.items()]
     return (
-        f"off-screen rendering failed with MUJOCO_GL={backend} ({error}); "
-        f"install {packages} (apt-get install -y libegl1 libgl1-mesa-dri libosmesa6), "
-        "or set MUJOCO_GL=egl|osmesa to a backend that works, or use --symbolic"
+        f"off-screen rendering failed with {tried} ({reason}); "
+        f"{'; '.join(hints)} (apt-get install -y libegl1 libgl1-mesa-dri libosmesa6); "
+        "set MUJOCO_GL to a backend that works, or train with --symbolic"
     )
+
+
+def _release_quietly(error: BaseException) -> None:
+    """Free what a failed `mujoco.Renderer(...)` left half-built in `error`'s traceback.
+
+    MuJoCo's `Renderer.__del__` and `GLContext.__del__` read attributes their failed `__init__`
+    never set, so collecting them prints "Exception ignored ... AttributeError" tracebacks under
+    the one-line error. Clearing the frames collects them now, with those reports dropped.
+    """
+    previous = sys.unraisablehook
+
+    def hook(unraisable: sys.UnraisableHookArgs) -> None:
+        if not isinstance(unraisable.exc_value, AttributeError):
+            previous(unraisable)
+
+    sys.unraisablehook = hook
+    try:
+        traceback.clear_frames(error.__traceback__)
+        error.__traceback__ = None
+        gc.collect()
+    finally:
+        sys.unraisablehook = previous
+
+
+def probe_offscreen() -> None:
+    """Render one 8 px frame of an empty MuJoCo scene; `RenderingUnavailable` if it fails.
+
+    Run before training writes anything, so a machine without a working GL backend stops with
+    the one-line message instead of at the first pixel observation.
+    """
+    import mujoco
+
+    model = mujoco.MjModel.from_xml_string("<mujoco/>")
+    camera = MujocoCamera(model, 8, -1)
+    try:
+        camera.render(mujoco.MjData(model))
+    finally:
+        camera.close()
 
 
 class MujocoCamera:
@@ -127,7 +171,9 @@ class MujocoCamera:
         try:
             self._renderer = mujoco.Renderer(model, height=image_size, width=image_size)
         except Exception as error:  # the GL stack raises several unrelated types here
-            raise RenderingUnavailable(_unavailable_message(error)) from error
+            message = _unavailable_message(error)
+            _release_quietly(error)
+            raise RenderingUnavailable(message) from None
         if fast:
             self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = 0
             self._renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = 0

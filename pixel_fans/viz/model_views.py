@@ -26,7 +26,7 @@ def build_recorder(config: TrainConfig, spec: EnvSpec, run_dir: Path,
         return None
     save_path = Path(config.rerun_save) if config.rerun_save else run_dir / "recording.rrd"
     return RerunRecorder(
-        save_path=save_path, spawn=config.rerun_spawn, connect=config.rerun_connect,
+        save_path=unused_path(save_path), spawn=config.rerun_spawn, connect=config.rerun_connect,
         recording_name=f"{spec.task}-{config.method}-{config.seed}",
         state_names=spec.state_names, theta_s_names=spec.theta_s_names,
         theta_r_names=spec.theta_r_names,
@@ -34,6 +34,19 @@ def build_recorder(config: TrainConfig, spec: EnvSpec, run_dir: Path,
         latent_theta_r=model.dims.theta_r_dim if model is not None else 0,
         show_positions=spec.state_names[:3] == HAND,
     )
+
+
+def unused_path(path: Path) -> Path:
+    """`path`, or `STEM.N.rrd` with the lowest free N where it exists (a resumed run).
+
+    Saving truncates the file and Rerun cannot append to an .rrd (concatenated files fail its
+    CRC check), so a resumed run records into a new file and the earlier one stays as it was.
+    """
+    candidate, number = path, 0
+    while candidate.exists():
+        number += 1
+        candidate = path.with_name(f"{path.stem}.{number}{path.suffix}")
+    return candidate
 
 
 @torch.no_grad()

@@ -1,0 +1,140 @@
+"""Bad input and a missing GL backend: `python -m pixel_fans.train` prints one line on stderr, exits
+2, shows no traceback and writes nothing.
+
+Every case runs through `main()` in this process (what `python -m pixel_fans.train` calls), and
+a subset (the task table, env construction, the file system, the GL stack) also as a real
+subprocess. Those run concurrently: each costs a Python + torch start-up of about 3 CPU-seconds,
+too much to pay for all fourteen.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+import torch
+
+from pixel_fans.train import main
+
+SYMBOLIC = "synthetic_fnmdp"
+NO_EGL_VENDOR = {"MUJOCO_GL": "egl", "__EGL_VENDOR_LIBRARY_FILENAMES": "/nonexistent.json"}
+
+
+@dataclass(frozen=True)
+class Case:
+    args: tuple[str, ...]
+    expected: tuple[str, ...]
+    """Substrings the error line must hold."""
+    env: tuple[tuple[str, str], ...] = ()
+
+
+CASES: dict[str, Case] = {
+    "unknown_task": Case(("--task", "sawyer_pge"),
+                         ("unknown task 'sawyer_pge'", "did you mean sawyer_peg")),
+    "pixels_on_gym": Case(("--task", "gym:Pendulum-v1", "--pixels"),
+                          ("gym:Pendulum-v1 has no pixel observations", "drop --pixels")),
+    "image_size": Case(("--task", "sawyer_peg", "--pixels", "--image-size", "4"),
+                       ("--image-size 4", "at least 8 px")),
+    "frame_stack": Case(("--task", "sawyer_peg", "--pixels", "--frame-stack", "0"),
+                        ("--frame-stack must be at least 1, got 0",)),
+    "zero_budget": Case(("--task", SYMBOLIC, "--total-steps", "0"),
+                        ("--total-steps must be a positive number, got 0",)),
+    "negative_budget": Case(("--task", SYMBOLIC, "--total-steps", "-5"),
+                            ("--total-steps must be a positive number, got -5",)),
+    "gym_id_missing": Case(("--task", "gym:NoSuchEnv-v9"),
+                           ("gym:NoSuchEnv-v9", "doesn't exist", "--env-module")),
+    "gym_obs_not_box": Case(("--task", "gym:FrozenLake-v1"),
+                            ("observation space Discrete(16) is not a flat Box",)),
+    "gym_actions_not_box": Case(("--task", "gym:CartPole-v1"),
+                                ("action space Discrete(2) is not a Box",)),
+    "cuda_without_cuda": Case(("--task", SYMBOLIC, "--device", "cuda"),
+                              ("--device cuda, but torch sees no CUDA device",)),
+    "resume_no_run": Case(("--resume", "{empty}"), ("no run there", "without --resume")),
+    "run_dir_not_writable": Case(("--task", SYMBOLIC, "--run-dir", "{a_file}/sub"),
+                                 ("is not writable", "Not a directory", "--run-dir")),
+    "bad_choice": Case(("--task", SYMBOLIC, "--method", "sacc"),
+                       ("argument --method: invalid choice: 'sacc'",)),
+    "no_gl_backend": Case(("--task", "sawyer_peg", "--pixels"),
+                          ("off-screen rendering failed with MUJOCO_GL=egl",
+                           "Debian package libegl1", "libosmesa6", "--symbolic"),
+                          tuple(NO_EGL_VENDOR.items())),
+}
+
+
+SUBPROCESS_CASES = ("unknown_task", "gym_obs_not_box", "run_dir_not_writable", "no_gl_backend")
+
+
+@dataclass
+class Outcome:
+    returncode: int
+    stdout: str
+    stderr: str
+    workdir: Path
+
+
+def _prepare(name: str, root: Path) -> tuple[Path, list[str]]:
+    """A fresh working folder (holding an empty folder and a plain file) and the case's flags."""
+    workdir = root / name
+    workdir.mkdir()
+    empty, a_file = workdir / "empty", workdir / "a_file"
+    empty.mkdir()
+    a_file.write_text("not a folder\n")
+    args = [arg.format(empty=empty, a_file=a_file) for arg in CASES[name].args]
+    if "--run-dir" not in args and "--resume" not in args:
+        args += ["--run-dir", str(workdir / "run")]
+    return workdir, ["--preset", "debug", *args]
+
+
+def _launch(name: str, root: Path) -> Outcome:
+    workdir, args = _prepare(name, root)
+    env = {**os.environ, **dict(CASES[name].env)}
+    done = subprocess.run([sys.executable, "-m", "pixel_fans.train", *args], cwd=workdir,
+                          env=env, capture_output=True, text=True, timeout=180)
+    return Outcome(done.returncode, done.stdout, done.stderr, workdir)
+
+
+def _check(name: str, outcome: Outcome) -> None:
+    lines = outcome.stderr.strip().splitlines()
+    assert outcome.returncode == 2, outcome.stderr
+    assert len(lines) == 1 and "Traceback" not in outcome.stderr, outcome.stderr
+    assert lines[0].startswith("pixel_fans.train: error: "), lines[0]
+    for part in CASES[name].expected:
+        assert part in lines[0], lines[0]
+    assert outcome.stdout == ""  # not even the start banner: nothing began
+    assert sorted(p.name for p in outcome.workdir.iterdir()) == ["a_file", "empty"]
+    assert not any((outcome.workdir / "empty").iterdir())
+
+
+@pytest.fixture(scope="module")
+def subprocess_outcomes(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Outcome]:
+    root = tmp_path_factory.mktemp("cli_errors")
+    with ThreadPoolExecutor(max_workers=3) as pool:
+        futures = {name: pool.submit(_launch, name, root) for name in SUBPROCESS_CASES}
+        return {name: future.result() for name, future in futures.items()}
+
+
+@pytest.mark.parametrize("name", SUBPROCESS_CASES)
+def test_cli_process_prints_one_line_exits_2_writes_nothing(
+        subprocess_outcomes: dict[str, Outcome], name: str) -> None:
+    _check(name, subprocess_outcomes[name])
+
+
+@pytest.mark.parametrize("name", [name for name in CASES if name != "no_gl_backend"])
+def test_main_reports_bad_input_as_one_line_and_exit_2(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch,
+        name: str) -> None:
+    if name == "cuda_without_cuda" and torch.cuda.is_available():
+        pytest.skip("this machine has CUDA")
+    workdir, args = _prepare(name, tmp_path)
+    monkeypatch.chdir(workdir)  # where a default runs/ folder would appear
+    try:
+        code = main(args)
+    except SystemExit as exit_:  # argparse's own errors
+        code = exit_.code  # type: ignore[assignment]
+    captured = capsys.readouterr()
+    _check(name, Outcome(int(code), captured.out, captured.err, workdir))
