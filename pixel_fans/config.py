@@ -95,7 +95,7 @@ class TrainConfig:
     keep_checkpoints: int = 3
     """How many of the newest checkpoints to keep."""
     log_every: int = 1_000
-    """Env steps between progress lines and metric rows of the losses."""
+    """Policy steps between progress lines and metric rows of the losses."""
     rerun_save: str | None = None
     """Write the Rerun recording here (default: RUN_DIR/recording.rrd)."""
     rerun_spawn: bool = False
@@ -105,7 +105,7 @@ class TrainConfig:
     no_rerun: bool = False
     """Write no recording at all."""
     rerun_every: int = 500
-    """Env steps between logged frames / reconstructions / θ (small images, sparse)."""
+    """Policy steps between logged frames / reconstructions / predictions / θ (sparse)."""
     save_video: bool = False
     """Also save each evaluation's first episode as an MP4 in RUN_DIR/videos."""
 

@@ -93,6 +93,8 @@ class Trainer:
         self.next_checkpoint = config.checkpoint_every
         self.next_eval = config.eval_every if config.eval_every > 0 else config.total_steps
         self.latest: dict[str, float] = {}
+        self.last_eval: dict[str, float] = {}
+        self.last_eval_step = -1
         self.logger: RunLogger | None = None
 
     # --- the two phases --------------------------------------------------------------------
@@ -253,6 +255,8 @@ class Trainer:
         percept = self.perception.observe(obs, np.zeros(spec.action_dim), 0.0, True, True)
         first, episode_return, episode_success, length = True, 0.0, False, 0
         change = True
+        if self.logger is not None:
+            self.logger.steps_per_second(self.policy_steps)  # the rate's starting point
         while self.policy_steps < config.total_steps:
             theta_true = theta_vector(spec, info)
             if self.policy_steps < config.start_steps:
@@ -270,20 +274,23 @@ class Trainer:
             episode_success |= bool(next_info.get("success", False))
             length += 1
             done = terminated or truncated
-            change = change_point(spec, False, int(next_info["global_step"]))
-            percept = self.perception.observe(next_obs, action, reward, False, change)
+            next_change = change_point(spec, False, int(next_info["global_step"]))
+            next_percept = self.perception.observe(next_obs, action, reward, False, next_change)
             if done:
-                self.replay.add_final(next_obs, **self._stored(percept, next_info, change))
+                self.replay.add_final(next_obs, **self._stored(next_percept, next_info,
+                                                               next_change))
             if self.uses_model and self.policy_steps % config.model_every == 0:
                 self.latest.update(self._model_update())
             self.latest.update(self._sac_update())
             if self.policy_steps % config.rerun_every == 0:
-                self._log_views(next_obs, action, percept, next_info)
+                # o_t with its reconstruction, and the prediction of o_{t+1} from (s_t, a_t)
+                self._log_views(obs, action, percept, info)
             if self.policy_steps % config.log_every == 0:
                 self._log(dict(self.latest))
                 assert self.logger is not None
                 self.logger.progress(self.policy_steps, "train")
-            obs, info, first = next_obs, next_info, False
+            obs, info, percept, change = next_obs, next_info, next_percept, next_change
+            first = False
             if done:
                 self._end_episode(episode_return, episode_success, length, next_info)
                 episode_return, episode_success, length = 0.0, False, 0
@@ -338,7 +345,7 @@ class Trainer:
                            lambda percept, theta: self._act(percept, theta, True),
                            config.eval_episodes, config.seed, self.evaluations, video)
         self.evaluations += 1
-        self.latest.update(metrics)
+        self.last_eval, self.last_eval_step = metrics, self.policy_steps
         self._log(metrics)
 
     # --- logging and checkpoints ---------------------------------------------------------------
@@ -370,7 +377,8 @@ class Trainer:
             "replay": self.replay.state_dict(), "perception": self.perception.state_dict(),
             "env": env.state_dict() if isinstance(env, NonStationaryEnv) else None,
             "rng": rng_state(self.rng), "torch_rng": torch.get_rng_state(),
-            "latest": dict(self.latest),
+            "latest": dict(self.latest), "last_eval": dict(self.last_eval),
+            "last_eval_step": self.last_eval_step,
         }
 
     def save(self, mid_episode: bool) -> Path:
@@ -395,6 +403,8 @@ class Trainer:
         self.rng = restore_rng(state["rng"])
         torch.set_rng_state(state["torch_rng"])
         self.latest = {key: float(value) for key, value in state["latest"].items()}
+        self.last_eval = {key: float(value) for key, value in state["last_eval"].items()}
+        self.last_eval_step = int(state["last_eval_step"])
 
     def close(self) -> None:
         if self.logger is not None:
@@ -445,13 +455,13 @@ def run(config: TrainConfig, *, stop_after: int | None = None) -> dict[str, floa
                 trainer.save(mid_episode=False)
             trainer.learn(stop, stop_after)
             if stop_after is not None and trainer.policy_steps < config.total_steps:
-                return dict(trainer.latest)
-            trainer._evaluate()
+                return dict(trainer.last_eval)
+            if trainer.last_eval_step != trainer.policy_steps:
+                trainer._evaluate()
             trainer.save(mid_episode=False)
             if trainer.model is not None:
                 trainer.model.graph().save(run_dir / "graph.json")
-            summary = {key: value for key, value in trainer.latest.items()
-                       if key.startswith("eval/")}
+            summary = dict(trainer.last_eval)
             trainer._log({"final/" + key.split("/", 1)[1]: value
                           for key, value in summary.items()})
             shown = ", ".join(f"{key} {value:.3f}" for key, value in summary.items())

@@ -1,6 +1,7 @@
 """`python -m pixel_fans.bench.envs`: env throughput, against bare MuJoCo and with 2 workers.
 
-For each task: env steps/s symbolic and with pixels (stacked frames at --image-size), and, for
+For each task: env steps/s symbolic and with pixels (stacked frames at --image-size; resets timed
+apart, in ms, since the bare loop has none), and, for
 MuJoCo tasks, the bare cost of the same work on the same scene — `frame_skip` calls of mj_step and
 one `mujoco.Renderer.render` with the env's render settings — so `ratio` is the share of the
 simulator's own speed that the env keeps. Last, steps/s of one task with 2 worker processes
@@ -25,20 +26,30 @@ from pixel_fans.envs import MissingSuite, env_factory, make_env, task_names
 from pixel_fans.envs.rendering import MujocoCamera, MujocoScene
 
 
-def env_rate(task: str, pixels: bool, image_size: int, steps: int) -> float:
-    """Env steps/s with uniformly random actions (resets included, first reset excluded)."""
+def env_rate(task: str, pixels: bool, image_size: int, steps: int) -> tuple[float, float]:
+    """`(env steps/s, ms per reset)` with uniformly random actions.
+
+    Only `step()` calls count toward the rate: that is the work the bare-MuJoCo loop repeats.
+    Resets (Sawyer-Peg's includes its 34-step grasp pre-roll) are timed on their own.
+    """
     env, _ = make_env(task, pixels=pixels, image_size=image_size, seed=0)
     env.reset()
     rng = np.random.default_rng(0)
     low, high = env.action_space.low, env.action_space.high
-    start = time.perf_counter()
+    stepping = resetting = 0.0
+    resets = 0
     for _ in range(steps):
-        *_, terminated, truncated, _ = env.step(rng.uniform(low, high))
+        action = rng.uniform(low, high)
+        start = time.perf_counter()
+        *_, terminated, truncated, _ = env.step(action)
+        stepping += time.perf_counter() - start
         if terminated or truncated:
+            start = time.perf_counter()
             env.reset()
-    rate = steps / (time.perf_counter() - start)
+            resetting += time.perf_counter() - start
+            resets += 1
     env.close()
-    return rate
+    return steps / stepping, 1000 * resetting / max(resets, 1)
 
 
 def bare_rate(scene: MujocoScene, image_size: int, steps: int) -> float:
@@ -83,13 +94,14 @@ def main() -> None:
 
     print(f"image size {args.image_size}, {args.steps} steps each, "
           f"MUJOCO_GL={os.environ.get('MUJOCO_GL')}, LP_NUM_THREADS={os.environ['LP_NUM_THREADS']}")
-    header = f"{'task':32} {'symbolic/s':>11} {'pixels/s':>9} {'bare MuJoCo/s':>14} {'ratio':>6}"
+    header = (f"{'task':32} {'symbolic/s':>11} {'pixels/s':>9} {'bare MuJoCo/s':>14} "
+              f"{'ratio':>6} {'reset ms':>9}")
     print(header)
     print("-" * len(header))
     for task in args.tasks or task_names():
         try:
-            symbolic = env_rate(task, False, args.image_size, args.steps)
-            pixels = env_rate(task, True, args.image_size, args.steps)
+            symbolic, _ = env_rate(task, False, args.image_size, args.steps)
+            pixels, reset_ms = env_rate(task, True, args.image_size, args.steps)
         except MissingSuite as error:
             print(f"{task:32} skipped: {error}")
             continue
@@ -98,7 +110,7 @@ def main() -> None:
         bare = bare_rate(scene, args.image_size, args.steps) if scene is not None else None
         env.close()
         bare_text = f"{bare:14.0f} {pixels / bare:6.2f}" if bare else f"{'-':>14} {'-':>6}"
-        print(f"{task:32} {symbolic:11.0f} {pixels:9.0f} {bare_text}")
+        print(f"{task:32} {symbolic:11.0f} {pixels:9.0f} {bare_text} {reset_ms:9.1f}")
 
     one = vector_rate(args.vector_task, 1, args.image_size, args.steps)
     two = vector_rate(args.vector_task, 2, args.image_size, 2 * args.steps)

@@ -1,11 +1,15 @@
-"""`python -m pixel_fans.viz RUN_DIR`: open, summarise or photograph a run's Rerun recording.
+"""`python -m pixel_fans.viz RUN_DIR`: open, summarise or photograph a run's Rerun recording,
+or replay its checkpoint into a new one.
 
     python -m pixel_fans.viz runs/x                     # open runs/x/recording.rrd in the viewer
     python -m pixel_fans.viz runs/x --summary           # entities, rows, time ranges (no display)
     python -m pixel_fans.viz runs/x --screenshot a.png [--view graph] [--step 500] [--size 1400x900]
+    python -m pixel_fans.viz --replay runs/x [--episodes 3] [--out runs/x/replay.rrd]
 
-RUN_DIR may also be a .rrd path. Bad input (no recording, unknown view) prints one line on
-stderr and exits with 2; a viewer that cannot start exits with 1.
+RUN_DIR may also be a .rrd path (not with --replay, which needs the run's config and checkpoints;
+--summary and --screenshot then apply to the replay's recording). Bad input (no recording, unknown
+view, no run to replay) prints one line on stderr and exits with 2; a viewer that cannot start
+exits with 1.
 """
 
 from __future__ import annotations
@@ -41,6 +45,13 @@ def build_parser() -> argparse.ArgumentParser:
                         help="with --screenshot: time cursor on the step timeline (default last)")
     parser.add_argument("--size", default="1400x900", metavar="WxH",
                         help="with --screenshot: viewer window size in pixels")
+    parser.add_argument("--replay", action="store_true",
+                        help="roll the run's newest checkpoint out with the deterministic policy "
+                             "and record frames, reconstructions, predictions and θ")
+    parser.add_argument("--episodes", type=int, metavar="N",
+                        help="with --replay: episodes to roll out (default 3)")
+    parser.add_argument("--out", type=Path, metavar="PATH",
+                        help="with --replay: the .rrd to write (default RUN_DIR/replay.rrd)")
     return parser
 
 
@@ -83,17 +94,39 @@ def _open_in_viewer(rrd: Path) -> int:
         return 130
 
 
+def _replay(args: argparse.Namespace) -> Path:
+    """Run `--replay`; the recording it wrote. Bad run directories become BadInput."""
+    from pixel_fans.checkpoint import NoCheckpoint
+    from pixel_fans.run_setup import UsageError
+    from pixel_fans.viz.replay import DEFAULT_EPISODES, ReplayError, replay
+
+    if not args.run.is_dir():
+        raise BadInput(f"--replay wants a run directory, {args.run} is none")
+    try:
+        result = replay(args.run, episodes=args.episodes or DEFAULT_EPISODES, out=args.out)
+    except (ReplayError, NoCheckpoint, UsageError) as error:
+        raise BadInput(str(error)) from error
+    shown = ", ".join(f"{value:.3g}" for value in result.returns)
+    success = "" if result.successes is None else f", success {sum(result.successes)}/" \
+        f"{len(result.successes)}"
+    print(f"wrote {result.path} ({len(result.returns)} episodes from {result.checkpoint.name}, "
+          f"{result.logged} steps recorded; returns {shown}{success})")
+    return result.path
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.screenshot is None and (args.view is not None or args.step is not None):
         parser.error("--view and --step go with --screenshot")
+    if not args.replay and (args.episodes is not None or args.out is not None):
+        parser.error("--episodes and --out go with --replay")
     from pixel_fans.viz.screenshot import UnknownView, ViewerError, take_screenshot
     from pixel_fans.viz.summary import format_summary, summarize
 
     try:
-        rrd = find_recording(args.run)
+        rrd = _replay(args) if args.replay else find_recording(args.run)
         if args.summary:
             print(format_summary(summarize(rrd)))
         if args.screenshot is not None:
@@ -102,7 +135,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             where = f"view {shot.view}" if shot.view else "whole viewer"
             print(f"wrote {shot.path} ({where}, step {shot.step}, "
                   f"{len(shot.entities)} entities loaded)")
-        if not args.summary and args.screenshot is None:
+        if not args.summary and args.screenshot is None and not args.replay:
             return _open_in_viewer(rrd)
     except (BadInput, UnknownView) as error:
         print(f"pixel_fans.viz: {error}", file=sys.stderr)

@@ -1,0 +1,150 @@
+"""`python -m pixel_fans.viz --replay RUN_DIR`: roll a trained checkpoint out and record it.
+
+The run is rebuilt the way training builds it, by the trainer's own pieces: the resolved config
+(RUN_DIR/config.json), a `Trainer` for the env, model, SAC and policy inputs, and
+`Trainer.restore` with the newest readable checkpoint. The rollout then uses the trainer's
+evaluation env and perception, which `restore` leaves untouched: a fresh env (seeded for
+evaluation, its change schedule from episode 0) and a fresh FN-VAE carry, so a replay of one
+checkpoint repeats exactly. The deterministic policy acts, as in evaluation.
+
+Every `every`-th step is recorded with `log_step_views`, as training records it: the observed
+frame, the reconstruction of it, the one-step prediction of the next frame given the action the
+policy takes there, inferred θ against `info["theta"]`, and for Sawyer tasks the goal and the
+end effector. Timelines: `step` counts replay steps from 0, `episode` replay episodes from 0.
+Each episode's return (and success) goes to `eval/return` (`eval/success`), the learned graph
+and masks once at the start, so the default blueprint shows them where training shows its own.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from pixel_fans.acting import change_point
+from pixel_fans.checkpoint import load_latest
+from pixel_fans.config import TrainConfig
+from pixel_fans.envs.base import NonStationaryEnv
+from pixel_fans.evaluation import theta_vector, to_env_action
+from pixel_fans.run_setup import resolve_device
+from pixel_fans.seeding import derive_seed
+from pixel_fans.trainer import Trainer
+from pixel_fans.viz.model_views import build_recorder, log_step_views
+from pixel_fans.viz.recorder import RerunRecorder
+
+REPLAY_NAME = "replay.rrd"
+DEFAULT_EPISODES = 3
+
+
+class ReplayError(ValueError):
+    """The run directory cannot be replayed (the message says why)."""
+
+
+@dataclass(frozen=True)
+class ReplayResult:
+    """What `replay` recorded: where, from which checkpoint, and how the policy did."""
+
+    path: Path
+    checkpoint: Path
+    steps: int
+    """Replay steps taken (all episodes)."""
+    logged: int
+    """Steps recorded with frames and θ (every `every`-th step)."""
+    returns: list[float]
+    successes: list[bool] | None
+    """Per episode; None for tasks that report no success."""
+
+
+def load_config(run_dir: Path) -> TrainConfig:
+    """The run's resolved config; ReplayError when RUN_DIR holds none."""
+    path = run_dir / "config.json"
+    if not path.is_file():
+        raise ReplayError(f"{run_dir} holds no config.json: not a pixel_fans run directory")
+    return TrainConfig.from_json(path.read_text())
+
+
+def replay(run_dir: Path, episodes: int = DEFAULT_EPISODES, out: Path | None = None,
+           every: int = 1, device: str = "auto") -> ReplayResult:
+    """Roll the newest checkpoint of `run_dir` out for `episodes` episodes into `out`.
+
+    out: the .rrd to write (default RUN_DIR/replay.rrd); where it exists, `build_recorder` picks
+    the next free `STEM.N.rrd` (an earlier recording is never truncated) and the result's `path`
+    says which. Raises ReplayError for bad arguments, a directory without config.json or a
+    checkpoint this version's model cannot load; `NoCheckpoint` without checkpoints.
+    """
+    if episodes < 1 or every < 1:
+        raise ReplayError(f"episodes and every must be >= 1, got {episodes} and {every}")
+    run_dir = Path(run_dir)
+    config = load_config(run_dir)
+    state, checkpoint = load_latest(run_dir)
+    if config.threads > 0:
+        torch.set_num_threads(config.threads)
+    out = Path(out) if out is not None else run_dir / REPLAY_NAME
+    if out.suffix != ".rrd":
+        raise ReplayError(f"--out {out}: the recording must be a .rrd file")
+    trainer = Trainer(config, run_dir, resolve_device(device))
+    try:
+        try:
+            trainer.restore(state)
+        except (RuntimeError, KeyError) as error:  # torch's load_state_dict: keys or shapes
+            reason = " ".join(str(error).split())[:240] or repr(error)
+            raise ReplayError(f"{checkpoint} does not fit the model this version builds from "
+                              f"{run_dir / 'config.json'} ({reason}); replay it with the "
+                              "version that trained it") from error
+        sinks = dataclasses.replace(config, no_rerun=False, rerun_save=str(out),
+                                    rerun_spawn=False, rerun_connect=None)
+        recorder = build_recorder(sinks, trainer.spec, run_dir, trainer.model)
+        assert recorder is not None  # no_rerun is off
+        with recorder:
+            if trainer.model is not None:
+                recorder.set_time(0, 0)
+                recorder.log_graph(trainer.model.graph().to_json())
+            assert recorder.save_path is not None
+            return _roll_out(trainer, recorder, episodes, every, recorder.save_path, checkpoint)
+    finally:
+        trainer.close()
+
+
+def _roll_out(trainer: Trainer, recorder: RerunRecorder, episodes: int, every: int, out: Path,
+              checkpoint: Path) -> ReplayResult:
+    """The episodes themselves (the recorder's sinks are open, the trainer restored)."""
+    env, spec, perception = trainer.eval_env, trainer.spec, trainer.eval_perception
+    fresh = isinstance(env.unwrapped, NonStationaryEnv)
+    assert isinstance(env.action_space, gym.spaces.Box), env.action_space
+    perception.reset()
+    step, logged = 0, 0
+    returns: list[float] = []
+    successes: list[bool] = []
+    for episode in range(episodes):
+        obs, info = env.reset() if fresh else env.reset(
+            seed=derive_seed(trainer.config.seed, f"replay-{episode}"))
+        percept = perception.observe(obs, np.zeros(spec.action_dim), 0.0, True, True)
+        total, success, done = 0.0, False, False
+        while not done:
+            action = trainer.policy_action(percept, theta_vector(spec, info))
+            if step % every == 0:
+                recorder.set_time(step, episode)
+                log_step_views(recorder, trainer.model, spec, obs, action, percept, info)
+                logged += 1
+            obs, reward, terminated, truncated, info = env.step(
+                to_env_action(action, env.action_space))
+            total += float(reward)
+            success |= bool(info.get("success", False))
+            done = terminated or truncated
+            step += 1
+            percept = perception.observe(obs, action, float(reward), False,
+                                         change_point(spec, False, int(info["global_step"])))
+        recorder.set_time(step, episode)
+        values = {"eval/return": total}
+        if "success" in info:
+            values["eval/success"] = float(success)
+        recorder.log_scalars(values)
+        returns.append(total)
+        successes.append(success)
+    has_success = "success" in info
+    return ReplayResult(out, checkpoint, step, logged, returns,
+                        successes if has_success else None)
