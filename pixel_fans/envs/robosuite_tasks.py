@@ -44,7 +44,7 @@ import numpy as np
 import robosuite
 
 from pixel_fans.envs.base import NonStationaryEnv
-from pixel_fans.envs.rendering import MujocoCamera
+from pixel_fans.envs.rendering import MujocoCamera, MujocoScene
 from pixel_fans.envs.schedules import ACROSS_EPISODE, FactorSchedule
 
 DEFAULT_CAMERA = "sideview"
@@ -189,6 +189,10 @@ class RobosuiteLiftTask(NonStationaryEnv):
             self._camera = MujocoCamera(self.mj_model, image_size, self.camera,
                                         fast=self.fast_render, scene_option=_visual_only())
         return self._camera.render(self.mj_data)
+
+    def mujoco_scene(self) -> MujocoScene:
+        substeps = round(self._rs.control_timestep / self._rs.model_timestep)
+        return MujocoScene(self.mj_model, substeps, self.camera)
 
     def close(self) -> None:
         """Free this env's camera and robosuite simulation (idempotent; other envs untouched)."""
