@@ -5,7 +5,6 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from pixel_fans.envs import make_env
-from pixel_fans.envs.synthetic import reward_ancestors
 
 TASK = "synthetic_fnmdp"
 KEYS = {"s->s", "a->s", "theta_s->s", "s->r", "a->r", "theta_s->theta_s", "theta_r->theta_r"}
@@ -47,9 +46,6 @@ def test_true_graph_and_hand_computed_compact_set() -> None:
     assert graph["s->s"][0, 1] == graph["s->s"][1, 4] == 1 and graph["s->s"][0, 4] == 0
     assert env.true_s_min() == (0, 1, 3, 4)
     assert graph["s->s"].diagonal().sum() == 5  # self-edges on most dims
-    chain = np.array([[0, 1, 0], [0, 0, 1], [0, 0, 0]])  # s0 <- s1 <- s2, reward <- s0
-    assert reward_ancestors(chain, np.array([[1, 0, 0]])).tolist() == [True, True, True]
-    assert reward_ancestors(chain, np.array([[0, 0, 1]])).tolist() == [False, False, True]
 
 
 @pytest.mark.parametrize("options", [{}, {"state_dim": 5, "action_dim": 3, "theta_s_dim": 2}])

@@ -34,6 +34,7 @@ import numpy as np
 
 from pixel_fans.envs.base import NonStationaryEnv
 from pixel_fans.envs.schedules import ACROSS_EPISODE, FactorSchedule
+from pixel_fans.model.graph import reward_ancestors
 
 # The default graph, rows are children. s->s: self-edges on all but s3, cross edges s1→s0,
 # s4→s1, s0→s2, s2→s5. θ^s acts on s0, s2, s4 (s4 has no action parent; θ^s moves it across
@@ -56,20 +57,6 @@ DEFAULT_A_TO_R = np.array([[1, 0]])
 ACTION_COST = 0.1
 THETA_S_FREQ = 0.5
 THETA_R_FREQ = 0.3
-
-
-def reward_ancestors(s_to_s: np.ndarray, s_to_r: np.ndarray) -> np.ndarray:
-    """Bool `(d,)`: the state dims with a directed path to the reward (s^min of the paper).
-
-    s_to_s: `(d, d)` 0/1, rows children; s_to_r: `(1, d)`. A fixed point of "is a reward parent,
-    or a parent of a dimension already in the set".
-    """
-    reached = s_to_r.reshape(-1).astype(bool)
-    while True:
-        grown = reached | s_to_s[reached].astype(bool).any(axis=0)
-        if (grown == reached).all():
-            return reached
-        reached = grown
 
 
 def _random_graph(d: int, m: int, p: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
@@ -191,8 +178,7 @@ class SyntheticFNMDP(NonStationaryEnv):
 
     def true_s_min(self) -> tuple[int, ...]:
         """Indices of the state dims with a directed path to the reward, ascending."""
-        mask = reward_ancestors(self._graph["s->s"], self._graph["s->r"])
-        return tuple(int(k) for k in np.flatnonzero(mask))
+        return tuple(reward_ancestors(self._graph["s->s"], self._graph["s->r"]))
 
     def transition_mean(
         self, state: np.ndarray, action: np.ndarray, theta_s: np.ndarray
