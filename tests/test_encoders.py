@@ -84,6 +84,8 @@ def test_identity_encoder_normalises_and_inverts() -> None:
     y = enc(x)
     assert torch.allclose(y, torch.tensor([[0.0, 1.0, 0.0]]))
     assert torch.allclose(enc.denormalize(y), x)
-    assert enc.scale[2].item() == pytest.approx(1e-3)  # a constant dimension is floored
+    assert enc.scale[2].item() == 1.0  # a constant dimension keeps scale 1
+    enc.set_stats(torch.zeros(3), torch.tensor([1e-4, float("nan"), 2.0]))
+    assert enc.scale.tolist() == pytest.approx([1e-2, 1.0, 2.0])
     with pytest.raises(ValueError, match="expected float"):
         enc(torch.zeros(1, 4))

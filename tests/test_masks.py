@@ -102,8 +102,23 @@ def test_masks_start_dense_and_read_binary_by_the_threshold() -> None:
     binary = model.masks.binary("s_to_s")
     assert binary[0, 0] == 1 and binary[0, 1] == 0
     model.train()
-    sample = model.masks.sample()["s_to_s"]
-    assert torch.all((sample > 0) & (sample < 1)) and not torch.equal(sample, binary)
+    hard = model.masks.sample((3,))["s_to_s"]  # straight-through: 0/1 forward, relaxed gradient
+    assert hard.shape == (3, 4, 4) and set(hard.detach().unique().tolist()) <= {0.0, 1.0}
+    hard.sum().backward()
+    assert model.masks.logits["s_to_s"].grad is not None
+    assert model.masks.logits["s_to_s"].grad.abs().sum() > 0
+    soft_model = make_model(False, mask_straight_through=False)
+    soft = soft_model.masks.sample()["s_to_s"]
+    assert torch.all((soft > 0) & (soft < 1))
+
+
+def test_hard_training_masks_are_bernoulli_draws_of_the_edge_probability() -> None:
+    torch.manual_seed(0)
+    logits = torch.full((20000,), 1.0)
+    edge = torch.sigmoid(torch.tensor(1.0)).item()
+    for tau in (0.2, 1.0):  # the hard draw's law does not depend on the temperature
+        draw = gumbel_sigmoid(logits, tau, hard=True)
+        assert draw.mean().item() == pytest.approx(edge, abs=0.02)
 
 
 def test_gumbel_sigmoid_is_a_relaxed_bernoulli_of_the_edge_probability() -> None:

@@ -241,3 +241,7 @@ def test_normalization_from_a_batch() -> None:
     assert model.reward_loc.item() == pytest.approx(batch["reward"].mean().item(), rel=1e-5)
     normed = model.encode(batch["obs"])
     assert normed.flatten(0, 1).mean(0).abs().max().item() < 1e-5
+    sparse = {**batch, "reward": torch.zeros_like(batch["reward"])}  # no success yet
+    model.fit_normalization(sparse)
+    assert model.reward_scale.item() == 1.0
+    assert model.normalize_reward(torch.ones(1)).item() == 1.0

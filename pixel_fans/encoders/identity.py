@@ -25,10 +25,14 @@ class IdentityEncoder(nn.Module):
         self.register_buffer("loc", torch.zeros(state_dim))
         self.register_buffer("scale", torch.ones(state_dim))
 
-    def set_stats(self, loc: torch.Tensor, scale: torch.Tensor, min_scale: float = 1e-3) -> None:
-        """Fix the normalisation; `scale` is floored at `min_scale` (constant dimensions)."""
-        self.loc.copy_(loc.reshape(self.state_dim))
-        self.scale.copy_(scale.reshape(self.state_dim).clamp_min(min_scale))
+    def set_stats(self, loc: torch.Tensor, scale: torch.Tensor, min_scale: float = 1e-2) -> None:
+        """Fix the normalisation. A dimension that was constant (scale < 1e-6, or NaN) keeps
+        scale 1 rather than blowing up the first change it ever shows; others are floored at
+        `min_scale`."""
+        scale = torch.nan_to_num(scale.reshape(self.state_dim), nan=0.0)
+        scale = torch.where(scale < 1e-6, torch.ones_like(scale), scale.clamp_min(min_scale))
+        self.loc.copy_(torch.nan_to_num(loc.reshape(self.state_dim)))
+        self.scale.copy_(scale)
 
     def forward(self, states: torch.Tensor) -> torch.Tensor:
         if states.shape[-1] != self.state_dim or states.dtype == torch.uint8:

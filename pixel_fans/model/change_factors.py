@@ -103,6 +103,7 @@ class ChangeFactors(nn.Module):
         tracks, lstm = {}, {}
         for name, (h0, c0, cur, prev) in parts.items():
             net = self.inference[name]
+            assert isinstance(net, FactorInference)
             hs, h, c = net.history.scan(x, is_first, h0, c0)
             tracks[name] = filter_factors(
                 net, hs, change_point, cur, carry.has_theta, prev, carry.has_prev, sample

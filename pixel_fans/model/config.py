@@ -50,6 +50,8 @@ class FNVAEConfig:
     """Initial mask logit: masks start dense (σ(3) ≈ 0.95) and the L1 term prunes them."""
     mask_threshold: float = 0.5
     """An edge is read as present when σ(logit) > this (binary masks, graph.json, s^min)."""
+    mask_straight_through: bool = True
+    """Training masks are hard Bernoulli draws with the relaxed gradient (see `masks.py`)."""
     mask_tau_start: float = 1.0
     """Gumbel-sigmoid temperature at update 0."""
     mask_tau_end: float = 0.2

@@ -1,5 +1,7 @@
 """Decoders of the FN-VAE: observation p_α1, observation prediction p_α2, reward p_β1 and p_β2.
 
+Masked inputs are c ⊙ x + (1 − c) ⊙ x̄ with x̄ the parent's running mean (`masks.MaskedInput`).
+
 - `ObservationDecoder` p_α1(o_t | c^{s→o} ⊙ s_t) (Eq. A8): the transposed CNN in pixel mode;
   the identity in symbolic mode (the state is the observation, so there is nothing to decode).
 - `ObservationPredictor` p_α2 (Eq. A3 / A9): a 2×512 MLP from (s_t, a_t, θ^s_t) to the next
@@ -21,6 +23,7 @@ from torch import nn
 from pixel_fans.encoders.cnn import ConvDecoder
 from pixel_fans.model.config import FNVAEConfig, ModelDims
 from pixel_fans.model.factored import bounded_log_std
+from pixel_fans.model.masks import MaskedInput
 from pixel_fans.model.nets import mlp
 
 
@@ -30,6 +33,7 @@ class ObservationDecoder(nn.Module):
     def __init__(self, dims: ModelDims, config: FNVAEConfig) -> None:
         super().__init__()
         self.pixels = dims.pixels
+        self.inputs = MaskedInput(dims.state_dim)
         self.net: nn.Module = (
             ConvDecoder(
                 dims.state_dim, dims.frame_stack, dims.image_size,
@@ -42,7 +46,7 @@ class ObservationDecoder(nn.Module):
     def forward(self, states: torch.Tensor, masks: dict[str, torch.Tensor]) -> torch.Tensor:
         if not self.pixels:
             return states
-        return self.net(states * masks["s_to_o"][0])
+        return self.net(self.inputs(states, masks["s_to_o"][..., 0, :]))
 
 
 class ObservationPredictor(nn.Module):
@@ -80,6 +84,8 @@ class RewardDecoder(_GaussianReward):
 
     def __init__(self, dims: ModelDims, config: FNVAEConfig) -> None:
         super().__init__(dims.state_dim + dims.action_dim + dims.theta_r_dim, config)
+        self.states_in = MaskedInput(dims.state_dim)
+        self.actions_in = MaskedInput(dims.action_dim)
 
     def forward(
         self,
@@ -88,7 +94,9 @@ class RewardDecoder(_GaussianReward):
         theta_r: torch.Tensor,
         masks: dict[str, torch.Tensor],
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        x = torch.cat([states * masks["s_to_r"][0], actions * masks["a_to_r"][0], theta_r], -1)
+        s = self.states_in(states, masks["s_to_r"][..., 0, :])
+        a = self.actions_in(actions, masks["a_to_r"][..., 0, :])
+        x = torch.cat([s, a, theta_r], -1)
         return self.head(x)
 
 

@@ -2,8 +2,10 @@
 
 `FactoredMLP` holds weights of shape `(children, in, hidden)` so that child i computes its output
 from `mask_i ⊙ x` only — its masked parents — with its own weights, in one grouped matmul rather
-than d Python-level networks. A parent whose mask entry is 0 contributes an exact 0 input to that
-child, hence no effect.
+than d Python-level networks. Child i's input is mask_i ⊙ x + (1 − mask_i) ⊙ x̄ (`MaskedInput`):
+a parent whose mask entry is 0 is held at its running mean, a constant, hence has no effect.
+The mask is either one `(children, in)` matrix for all rows or one per row `(..., children, in)`
+(training draws one per step, see `masks.py`).
 
 `FactoredDynamics` is p_γ^o(s_t | s_{t-1}, a_{t-1}, θ^s; C^{s→s}, C^{a→s}, C^{θs→s}) (Eq. A1):
 a diagonal Gaussian whose i-th mean and std come from the i-th child network. The same class
@@ -17,6 +19,8 @@ import math
 import torch
 from torch import nn
 from torch.nn import functional as F
+
+from pixel_fans.model.masks import MaskedInput
 
 MIN_LOG_STD = -5.0
 MAX_LOG_STD = 2.0
@@ -33,7 +37,7 @@ def bounded_log_std(raw: torch.Tensor) -> torch.Tensor:
 class FactoredMLP(nn.Module):
     """`children` independent 2-hidden-layer MLPs over masked copies of one input vector.
 
-    forward: x `(N, in)`, mask `(children, in)` → `(N, children, out)`.
+    forward: x `(N, in)`, mask `(children, in)` or `(N, children, in)` → `(N, children, out)`.
     """
 
     def __init__(self, children: int, in_dim: int, hidden: int, out_dim: int) -> None:
@@ -45,17 +49,21 @@ class FactoredMLP(nn.Module):
         self.b2 = nn.Parameter(torch.zeros(children, hidden))
         self.w3 = nn.Parameter(torch.empty(children, hidden, out_dim))
         self.b3 = nn.Parameter(torch.zeros(children, out_dim))
+        self.inputs = MaskedInput(in_dim)
         for weight in (self.w1, self.w2, self.w3):
             bound = 1.0 / math.sqrt(weight.shape[1])
             nn.init.uniform_(weight, -bound, bound)
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        if x.shape[-1] != self.in_dim or mask.shape != (self.children_count, self.in_dim):
+        per_row = mask.dim() == 3 and mask.shape[0] == x.shape[0]
+        if x.shape[-1] != self.in_dim or mask.shape[-2:] != (self.children_count, self.in_dim) or (
+            mask.dim() != 2 and not per_row
+        ):
             raise ValueError(
                 f"FactoredMLP got x {tuple(x.shape)} and mask {tuple(mask.shape)}, expected "
-                f"(N, {self.in_dim}) and ({self.children_count}, {self.in_dim})"
+                f"(N, {self.in_dim}) and ([N,] {self.children_count}, {self.in_dim})"
             )
-        masked = x.unsqueeze(1) * mask  # (N, children, in): child i sees mask_i ⊙ x
+        masked = self.inputs(x.unsqueeze(1), mask)  # (N, children, in): child i's parents
         h = F.elu(torch.einsum("nci,cih->nch", masked, self.w1) + self.b1)
         h = F.elu(torch.einsum("nch,chk->nck", h, self.w2) + self.b2)
         return torch.einsum("nch,cho->nco", h, self.w3) + self.b3
@@ -64,7 +72,8 @@ class FactoredMLP(nn.Module):
 class FactoredGaussian(nn.Module):
     """A diagonal Gaussian over `children` variables, each from its masked parents.
 
-    forward: parents `(..., in)`, mask `(children, in)` → mean, std, each `(..., children)`.
+    forward: parents `(..., in)`, mask `(children, in)` or `(..., children, in)` → mean, std,
+    each `(..., children)`.
     """
 
     def __init__(self, children: int, in_dim: int, hidden: int) -> None:
@@ -76,6 +85,8 @@ class FactoredGaussian(nn.Module):
         self, parents: torch.Tensor, mask: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
         lead = parents.shape[:-1]
+        if mask.dim() > 2:
+            mask = mask.expand(*lead, *mask.shape[-2:]).reshape(-1, *mask.shape[-2:])
         out = self.net(parents.reshape(-1, parents.shape[-1]), mask)
         mean, raw_std = out[..., 0], out[..., 1]
         std = bounded_log_std(raw_std).exp()

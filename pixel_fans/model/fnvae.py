@@ -102,9 +102,12 @@ class FNVAE(nn.Module):
         obs_loc: torch.Tensor | None = None,
         obs_scale: torch.Tensor | None = None,
     ) -> None:
-        """Fix reward (and symbolic state) normalisation: x → (x − loc) / scale."""
+        """Fix reward (and symbolic state) normalisation: x → (x − loc) / scale. A constant reward
+        (scale < 1e-6, e.g. no success yet in a sparse task) keeps scale 1; others are floored at
+        0.01."""
+        scale = float(reward_scale)
         self.reward_loc.fill_(float(reward_loc))
-        self.reward_scale.fill_(max(float(reward_scale), 1e-3))
+        self.reward_scale.fill_(1.0 if not scale >= 1e-6 else max(scale, 1e-2))
         if obs_loc is not None and obs_scale is not None:
             if not isinstance(self.encoder, IdentityEncoder):
                 raise ValueError("obs normalisation applies to symbolic states only")
@@ -244,7 +247,8 @@ class FNVAE(nn.Module):
         prev_action = shift_previous(action, is_first, carry.action)
         prev_reward = shift_previous(reward, is_first, self.normalize_reward(carry.reward))
         out, carry = self._infer(batch["obs"], prev_action, prev_reward, is_first,
-                                 batch["change_point"], carry, self.training, self.masks.sample())
+                                 batch["change_point"], carry, self.training,
+                                 self.masks.sample(tuple(is_first.shape)))
         return out, carry._replace(action=action[:, -1], reward=batch["reward"][:, -1].float())
 
     def loss(self, batch: Mapping[str, torch.Tensor], carry: Carry | None = None) -> LossOutput:
@@ -303,7 +307,8 @@ class FNVAE(nn.Module):
         """Adam groups: networks at `learning_rate`, mask logits at `mask_learning_rate`."""
         masks = {id(p) for p in self.masks.parameters()}
         nets = [p for p in self.parameters() if id(p) not in masks and p.requires_grad]
-        logits = [p for p in self.masks.parameters() if p.requires_grad]
+        frozen = bool(self.masks.frozen) or not self.config.learn_masks
+        logits = [] if frozen else list(self.masks.parameters())
         groups: list[dict[str, object]] = [{"params": nets, "lr": self.config.learning_rate}]
         if logits:
             groups.append({"params": logits, "lr": self.config.mask_learning_rate})

@@ -113,7 +113,9 @@ def compute_terms(
         recon = model.decode(s, masks)
         terms["rec_obs"] = gaussian_nll(target, recon, cfg.pixel_std).flatten(2).sum(-1).mean()
         # Alg. A1 moves the masks G only by rec, KL and sparse terms: prediction sees them fixed.
-        predicted = model.decode(next_mean, {**masks, "s_to_o": masks["s_to_o"].detach()})
+        s_to_o = masks["s_to_o"].detach()
+        s_to_o = s_to_o[:, :-1] if s_to_o.dim() == 4 else s_to_o  # per-step masks: steps 0..T-2
+        predicted = model.decode(next_mean, {**masks, "s_to_o": s_to_o})
         nll = gaussian_nll(target[:, 1:], predicted, cfg.pixel_std).flatten(2).sum(-1)
         terms["pred_obs"] = _masked_mean(nll, has_next[:, :-1])
         has = out.has_prev_state.unsqueeze(-1)

@@ -4,11 +4,22 @@ Each mask is a `(children, parents)` matrix of logits `l`; rows are the affected
 columns their possible parents, the layout of graph.json. Its edge probability is σ(l).
 
 - Training (and the graph not frozen): a relaxed sample σ((l + log u − log(1 − u)) / τ),
-  u ~ U(0, 1) — the binary-concrete / Gumbel-sigmoid relaxation — one sample per forward pass,
-  shared by the batch. The temperature τ is annealed linearly from `mask_tau_start` to
+  u ~ U(0, 1) — the binary-concrete / Gumbel-sigmoid relaxation — drawn independently for every
+  step of the batch (`sample(shape)`). With `mask_straight_through` (default) the forward pass
+  uses the hard sample 1(relaxed > 0.5), which is exactly Bernoulli(σ(l)), and the gradient is
+  the relaxed one. Hard samples matter: with a soft mask M the networks can undo the L1 pressure
+  by scaling up the weights behind M (only M·w is identified), and a child net keeps a spurious
+  parent that is correlated with a true one; a parent that is sometimes absent must be either
+  needed or ignored. The temperature τ is annealed linearly from `mask_tau_start` to
   `mask_tau_end` over `mask_anneal_steps` updates by `GraphMasks.anneal(step)`.
 - Evaluation, or after `freeze()` (Alg. A1 with updateG = False): the binary mask
   1(σ(l) > `mask_threshold`), so a pruned parent has exactly no effect.
+
+A masked input is c ⊙ x + (1 − c) ⊙ x̄ (`MaskedInput`), where x̄ is a running mean of the parent:
+a pruned parent is held at its average, a constant, so it has no effect. The paper's plain c ⊙ x
+sets it to 0 instead, which is a large shift for an input that is not centred — a latent θ drifts
+to an arbitrary offset (4 in our runs) — so every dropped draw of a useless θ edge looked costly
+and the likelihood kept the edge; held at its mean, a useless parent costs nothing to drop.
 
 Masks start dense (logit `mask_init_logit` = 3, σ ≈ 0.95) and the L1 term of Eq. A6/A12, on the
 probabilities σ(l), prunes them. With `learn_masks=False` (the ablation without structure) every
@@ -66,11 +77,15 @@ def mask_specs(dims: ModelDims, config: FNVAEConfig) -> tuple[MaskSpec, ...]:
     return tuple(specs)
 
 
-def gumbel_sigmoid(logits: torch.Tensor, temperature: float) -> torch.Tensor:
-    """A relaxed Bernoulli(σ(logits)) sample in (0, 1)."""
+def gumbel_sigmoid(logits: torch.Tensor, temperature: float, hard: bool = False) -> torch.Tensor:
+    """A relaxed Bernoulli(σ(logits)) sample in (0, 1); `hard`: the 0/1 sample in the forward
+    pass with the relaxed sample's gradient (straight-through)."""
     u = torch.rand_like(logits).clamp_(1e-6, 1.0 - 1e-6)
     noise = torch.log(u) - torch.log1p(-u)
-    return torch.sigmoid((logits + noise) / temperature)
+    soft = torch.sigmoid((logits + noise) / temperature)
+    if not hard:
+        return soft
+    return (soft > 0.5).to(soft.dtype) + (soft - soft.detach())  # exactly 0/1 forward
 
 
 def linear_temperature(step: int, start: float, end: float, steps: int) -> float:
@@ -79,6 +94,28 @@ def linear_temperature(step: int, start: float, end: float, steps: int) -> float
         return end
     frac = min(max(step, 0) / steps, 1.0)
     return start + (end - start) * frac
+
+
+class MaskedInput(nn.Module):
+    """x `(..., in)`, mask `(..., in)` → mask ⊙ x + (1 − mask) ⊙ x̄ with x̄ the running mean of x.
+
+    x̄ is a buffer that moves (momentum `momentum`, like BatchNorm's statistics) only while the
+    masks are being learned — training mode with a relaxed mask that carries gradient; in eval
+    mode and once the graph is frozen it is fixed, so a blocked parent gives a constant input.
+    """
+
+    mean: torch.Tensor
+
+    def __init__(self, dim: int, momentum: float = 0.02) -> None:
+        super().__init__()
+        self.momentum = momentum
+        self.register_buffer("mean", torch.zeros(dim))
+
+    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        if self.training and mask.requires_grad:
+            with torch.no_grad():
+                self.mean.lerp_(x.reshape(-1, x.shape[-1]).mean(0).to(self.mean), self.momentum)
+        return x * mask + (1.0 - mask) * self.mean
 
 
 class GraphMasks(nn.Module):
@@ -125,14 +162,22 @@ class GraphMasks(nn.Module):
         """The binary mask `(rows, cols)` read by the threshold."""
         return (self.probs(key) > self.config.mask_threshold).to(self.logits[key].dtype)
 
-    def sample(self) -> dict[str, torch.Tensor]:
-        """The mask each network uses in this forward pass, by key."""
+    @property
+    def relaxed(self) -> bool:
+        """Whether `sample` draws relaxed masks (training, graph learned and not frozen)."""
+        return self.config.learn_masks and self.training and not bool(self.frozen)
+
+    def sample(self, shape: tuple[int, ...] = ()) -> dict[str, torch.Tensor]:
+        """The masks the networks use in this forward pass, by key: relaxed draws of shape
+        `(*shape, rows, cols)` when `relaxed`, else the `(rows, cols)` binary (or all-ones) mask."""
         out = {}
         for key, logits in self.logits.items():
             if not self.config.learn_masks:
                 out[key] = torch.ones_like(logits)
-            elif self.training and not bool(self.frozen):
-                out[key] = gumbel_sigmoid(logits, float(self.temperature))
+            elif self.relaxed:
+                out[key] = gumbel_sigmoid(logits.expand(*shape, *logits.shape),
+                                          float(self.temperature),
+                                          self.config.mask_straight_through)
             else:
                 out[key] = self.binary(key)
         return out
