@@ -269,3 +269,17 @@ def test_rerun_spawn_without_display_warns_once_and_finishes(tmp_path: Path) -> 
     want = expected_rows(config, get_task(TASK).episode_length)
     check_entity(summary, "frames/main/observation", want["views"])
     check_entity(summary, "eval/return", want["eval"])
+
+
+def test_screenshot_of_a_training_runs_recording(trained: Trained, tmp_path: Path) -> None:
+    """The real viewer, headless, draws the debug run's recording with all its entities."""
+    out = tmp_path / "frames.png"
+    result = subprocess.run([sys.executable, "-m", "pixel_fans.viz", str(trained.run_dir),
+                             "--screenshot", str(out), "--view", "frames"],
+                            capture_output=True, text=True, timeout=180)
+    assert result.returncode == 0, result.stderr
+    image = cv2.imread(str(out))
+    assert image is not None and image.std() > 20, "a blank (one-colour) picture"
+    assert len(np.unique(image.reshape(-1, 3), axis=0)) > 200
+    entities = summarize(trained.run_dir / "recording.rrd").entities
+    assert f"{len(entities)} entities loaded" in result.stdout, (result.stdout, list(entities))
