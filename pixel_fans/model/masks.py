@@ -7,10 +7,11 @@ columns their possible parents, the layout of graph.json. Its edge probability i
   u ~ U(0, 1) — the binary-concrete / Gumbel-sigmoid relaxation — drawn independently for every
   step of the batch (`sample(shape)`). With `mask_straight_through` (default) the forward pass
   uses the hard sample 1(relaxed > 0.5), which is exactly Bernoulli(σ(l)), and the gradient is
-  the relaxed one. Hard samples matter: with a soft mask M the networks can undo the L1 pressure
-  by scaling up the weights behind M (only M·w is identified), and a child net keeps a spurious
-  parent that is correlated with a true one; a parent that is sometimes absent must be either
-  needed or ignored. The temperature τ is annealed linearly from `mask_tau_start` to
+  the relaxed one. Why hard draws: with a soft mask M the networks can undo the L1 pressure by
+  scaling up the weights behind M (only M·w is identified), while a parent that is sometimes
+  absent must be either needed or ignored. (Measured on the linear-Gaussian sanity process, hard
+  draws alone did not prune the spurious θ^s edges; hard draws with `MaskedInput` did.) The
+  temperature τ is annealed linearly from `mask_tau_start` to
   `mask_tau_end` over `mask_anneal_steps` updates by `GraphMasks.anneal(step)`.
 - Evaluation, or after `freeze()` (Alg. A1 with updateG = False): the binary mask
   1(σ(l) > `mask_threshold`), so a pruned parent has exactly no effect.
