@@ -2,8 +2,8 @@
 
 Presets give the defaults that depend on the budget; a flag given on the command line wins over
 its preset. `paper` follows the appendix (Tables A4-A6 for model initialisation, D.4 for sizes);
-`cpu` is the default without CUDA and finishes in about an hour on 2 cores; `debug` is tiny and
-is what the tests run.
+`cpu` is the default without CUDA, sized for about an hour on 2 cores (an estimate from the
+measured cost of one model update, not a timed run); `debug` is tiny and is what the tests run.
 """
 
 from __future__ import annotations
@@ -124,8 +124,10 @@ PRESETS: dict[str, dict[str, Any]] = {
                   model_every=4, sequence_length=4, model_batch=4, sac_batch=32, replay_size=2_000,
                   latent_dim=8, image_size=16, frame_stack=2, eval_every=60, eval_episodes=1,
                   checkpoint_every=60, log_every=30, rerun_every=30),
-    "cpu": dict(total_steps=20_000, init_episodes=20, init_updates=500, start_steps=1_000,
-                model_every=5, model_batch=16, sac_batch=256, image_size=32, eval_every=5_000),
+    # Sized from measured costs on 2 cores: a pixel FN-VAE update at 32 px, batch 16 × 10, takes
+    # about 2 s, so 300 + 500 updates are ~30 min of the hour; SAC and the envs take the rest.
+    "cpu": dict(total_steps=5_000, init_episodes=20, init_updates=300, start_steps=1_000,
+                model_every=10, model_batch=16, sac_batch=256, image_size=32, eval_every=2_500),
     "paper": dict(total_steps=200_000, init_episodes=100, init_updates=5_000, start_steps=5_000,
                   model_every=1, model_batch=32, image_size=64, eval_every=10_000),
 }
