@@ -53,18 +53,22 @@ class MaskData:
         return cls(tuple(data["rows"]), tuple(data["cols"]), values, probs)
 
 
-def reward_ancestors(s_to_s: np.ndarray, s_to_r: np.ndarray) -> list[int]:
-    """State indices with a directed path to r: s_to_s `(d, d)` [child, parent], s_to_r `(d,)`."""
-    s_to_s = np.asarray(s_to_s) > 0
-    reached = set(np.flatnonzero(np.asarray(s_to_r).reshape(-1) > 0).tolist())
-    frontier = list(reached)
+def _closure(parents_of: np.ndarray, seeds: set[int]) -> list[int]:
+    """`seeds` and every node reachable from them by following `parents_of[child]` edges."""
+    reached, frontier = set(seeds), list(seeds)
     while frontier:
         child = frontier.pop()
-        for parent in np.flatnonzero(s_to_s[child]).tolist():
+        for parent in np.flatnonzero(parents_of[child]).tolist():
             if parent not in reached:
                 reached.add(parent)
                 frontier.append(parent)
     return sorted(reached)
+
+
+def reward_ancestors(s_to_s: np.ndarray, s_to_r: np.ndarray) -> list[int]:
+    """State indices with a directed path to r: s_to_s `(d, d)` [child, parent], s_to_r `(d,)`."""
+    seeds = set(np.flatnonzero(np.asarray(s_to_r).reshape(-1) > 0).tolist())
+    return _closure(np.asarray(s_to_s) > 0, seeds)
 
 
 def theta_ancestors(
@@ -72,16 +76,8 @@ def theta_ancestors(
 ) -> list[int]:
     """θ indices reaching any state in `targets`: directly (theta_to_s `(d, p)`) or via θ→θ."""
     direct = np.asarray(theta_to_s)[targets] > 0 if targets else np.zeros((0, 0), bool)
-    reached = set(np.flatnonzero(direct.any(0)).tolist()) if direct.size else set()
-    theta_to_theta = np.asarray(theta_to_theta) > 0
-    frontier = list(reached)
-    while frontier:
-        child = frontier.pop()
-        for parent in np.flatnonzero(theta_to_theta[child]).tolist():
-            if parent not in reached:
-                reached.add(parent)
-                frontier.append(parent)
-    return sorted(reached)
+    seeds = set(np.flatnonzero(direct.any(0)).tolist()) if direct.size else set()
+    return _closure(np.asarray(theta_to_theta) > 0, seeds)
 
 
 @dataclass(frozen=True)
