@@ -18,6 +18,7 @@ Method = Literal["fans", "sac", "oracle"]
 Device = Literal["auto", "cpu", "cuda"]
 Preset = Literal["debug", "cpu", "paper"]
 Smoothness = Literal["plain", "ma", "ema"]
+MaskGradient = Literal["straight_through", "contrast", "relaxed"]
 
 
 @dataclass(frozen=True)
@@ -49,6 +50,15 @@ class TrainConfig:
     """Ablation: drop the sparsity loss."""
     mixed_theta: bool = False
     """Ablation: one CF inference encoder for a mixed θ instead of separate θ^s and θ^r."""
+    sparsity_weight: float = 0.1
+    """k4, the weight of the masks' L1 term (D.4: 0.1). On the synthetic bench 1.0, with a mask
+    warm-up, recovers the true graph where 0.1 leaves proxy edges (README, bench.structure)."""
+    mask_warmup_updates: int = 0
+    """Initialisation updates under fixed dense masks before the graph is learned (0: the
+    paper, from the first update)."""
+    mask_gradient: MaskGradient = "straight_through"
+    """How the mask logits learn: straight_through (hard draws, Gumbel-sigmoid gradient), contrast
+    (the loss gap between steps drawn with and without each edge) or relaxed (soft masks)."""
     smoothness: Smoothness = "plain"
     """Smoothness loss: plain (Eq. A7), ma (moving average) or ema (C.5)."""
     total_steps: int = 20_000

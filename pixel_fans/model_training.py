@@ -24,10 +24,12 @@ def model_config(config: TrainConfig) -> FNVAEConfig:
         latent_dim=config.latent_dim,
         mixed_theta_encoder=config.mixed_theta,
         learn_masks=not config.no_masks,
-        k_sparse=0.0 if config.no_sparsity else base.k_sparse,
+        k_sparse=0.0 if config.no_sparsity else config.sparsity_weight,
         k_smooth=0.0 if config.no_smoothness else base.k_smooth,
         smoothness=config.smoothness,
-        mask_anneal_steps=max(config.init_updates, 1),
+        mask_warmup_steps=config.mask_warmup_updates,
+        mask_gradient=config.mask_gradient,
+        mask_anneal_steps=max(config.init_updates - config.mask_warmup_updates, 1),
     )
 
 
@@ -53,7 +55,7 @@ class ModelUpdater:
 
     def __init__(self, model: FNVAE) -> None:
         self.model = model
-        self.optimizer = torch.optim.Adam(model.param_groups())  # type: ignore[arg-type]
+        self.optimizer = torch.optim.Adam(model.param_groups())
         self.updates = 0
         self.skipped_in_row = 0
         self.skipped_total = 0

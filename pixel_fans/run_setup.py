@@ -61,9 +61,13 @@ def check_values(config: TrainConfig, pixels: bool) -> None:
         if value < 1:
             flag = "--" + name.replace("_", "-")
             raise UsageError(f"{flag} must be a positive number, got {value}")
-    for name in ("start_steps", "eval_every", "threads"):
+    for name in ("start_steps", "eval_every", "threads", "sparsity_weight",
+                 "mask_warmup_updates"):
         if getattr(config, name) < 0:
             raise UsageError(f"--{name.replace('_', '-')} must be >= 0")
+    if config.mask_warmup_updates and config.mask_warmup_updates >= config.init_updates:
+        raise UsageError(f"--mask-warmup-updates {config.mask_warmup_updates} leaves none of the "
+                         f"{config.init_updates} --init-updates to learn the graph; lower it")
     if config.frame_stack < 1:
         raise UsageError(f"--frame-stack must be at least 1, got {config.frame_stack}")
     if pixels:

@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from pixel_fans.checkpoint import (
+    FORMAT_VERSION,
     NoCheckpoint,
     UnsafeCheckpoint,
     checkpoint_paths,
@@ -59,7 +60,7 @@ def test_pickle_payload_is_refused_and_never_runs(tmp_path: Path) -> None:
     marker = tmp_path / "pwned"
     folder = tmp_path / "checkpoints"
     folder.mkdir()
-    torch.save({"format_version": 1, "step": 5, "evil": _WritesAFile(str(marker))},
+    torch.save({"format_version": FORMAT_VERSION, "step": 5, "evil": _WritesAFile(str(marker))},
                folder / "step_000000005.pt")
     if marker.exists():  # torch.save itself must not have run it
         os.remove(marker)

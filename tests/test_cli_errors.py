@@ -4,7 +4,7 @@
 Every case runs through `main()` in this process (what `python -m pixel_fans.train` calls), and
 a subset (the task table, env construction, the file system, the GL stack) also as a real
 subprocess. Those run concurrently: each costs a Python + torch start-up of about 3 CPU-seconds,
-too much to pay for all fourteen.
+too much to pay for every case.
 """
 
 from __future__ import annotations
@@ -57,6 +57,8 @@ CASES: dict[str, Case] = {
     "resume_no_run": Case(("--resume", "{empty}"), ("no run there", "without --resume")),
     "run_dir_not_writable": Case(("--task", SYMBOLIC, "--run-dir", "{a_file}/sub"),
                                  ("is not writable", "Not a directory", "--run-dir")),
+    "mask_warmup": Case(("--task", SYMBOLIC, "--init-updates", "10", "--mask-warmup-updates", "10"),
+                        ("--mask-warmup-updates 10 leaves none of the 10 --init-updates",)),
     "bad_choice": Case(("--task", SYMBOLIC, "--method", "sacc"),
                        ("argument --method: invalid choice: 'sacc'",)),
     "no_gl_backend": Case(("--task", "sawyer_peg", "--pixels"),

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 import torch
-from fnvae_helpers import make_model
+from fnvae_helpers import make_batch, make_model
 
 from pixel_fans.model import FNVAE
 from pixel_fans.model.masks import gumbel_sigmoid, linear_temperature
@@ -107,7 +107,7 @@ def test_masks_start_dense_and_read_binary_by_the_threshold() -> None:
     hard.sum().backward()
     assert model.masks.logits["s_to_s"].grad is not None
     assert model.masks.logits["s_to_s"].grad.abs().sum() > 0
-    soft_model = make_model(False, mask_straight_through=False)
+    soft_model = make_model(False, mask_gradient="relaxed")
     soft = soft_model.masks.sample()["s_to_s"]
     assert torch.all((soft > 0) & (soft < 1))
 
@@ -153,3 +153,89 @@ def test_without_learned_masks_everything_is_connected_and_costs_nothing() -> No
     model = make_model(False, learn_masks=False)
     assert all(torch.all(m == 1) for m in model.masks.sample().values())
     assert model.masks.sparsity().item() == 0.0
+
+
+def test_warmup_fits_the_networks_before_the_graph_is_learned() -> None:
+    model = make_model(False, mask_warmup_steps=5, mask_anneal_steps=10,
+                       mask_tau_start=1.0, mask_tau_end=0.2)
+    batch = make_batch(False)
+    assert model.masks.warming_up.item()  # before any anneal call, too
+    assert model.anneal(4) == pytest.approx(1.0)
+    out = model.loss(batch)
+    assert out.terms["sparse"].item() == 0.0
+    out.total.backward()
+    assert all(p.grad is None for p in model.masks.parameters())
+    assert model.dynamics.gaussian.net.w1.grad is not None
+    model.zero_grad()
+
+    assert model.anneal(5) == pytest.approx(1.0)  # the temperature anneal starts after it
+    assert not model.masks.warming_up.item()
+    out = model.loss(batch)
+    assert out.terms["sparse"].item() > 0.0
+    out.total.backward()
+    assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in model.masks.parameters())
+    assert model.anneal(10) == pytest.approx(0.6)
+
+
+def test_parent_means_move_while_the_graph_is_learned_and_stop_once_frozen() -> None:
+    model = make_model(False, mask_warmup_steps=5)
+    batch = make_batch(False)
+    inputs = model.dynamics.gaussian.net.inputs
+    model.anneal(0)
+    before = inputs.mean.clone()
+    model.loss(batch)  # during the warm-up
+    moved = inputs.mean.clone()
+    assert not torch.equal(before, moved)
+    model.freeze_graph()
+    model.loss(batch)
+    assert torch.equal(inputs.mean, moved)
+
+
+def test_contrast_gradient_is_the_loss_gap_between_steps_with_and_without_the_edge() -> None:
+    model = make_model(False, mask_gradient="contrast")
+    model.train()
+    logits = model.masks.logits["s_to_r"]  # (1 child: r, 4 parents)
+    # 4 steps; parent 0 drawn at steps 0 and 1 (loss 1, 2), absent at 2 and 3 (loss 5, 6);
+    # parent 1 drawn everywhere: no contrast to measure, no gradient.
+    draws = torch.zeros(1, 4, 1, 4)
+    draws[0, :2, 0, 0] = 1.0
+    draws[0, :, 0, 1] = 1.0
+    loss = torch.tensor([1.0, 2.0, 5.0, 6.0]).reshape(1, 4, 1)
+    valid = torch.ones(1, 4, dtype=torch.bool)
+    term = model.masks.contrast_surrogate("s_to_r", loss, draws, valid, scale=0.5)
+    assert term.item() == 0.0
+    term.backward()
+    assert logits.grad is not None
+    gap = (1.0 + 2.0) / 2 - (5.0 + 6.0) / 2  # mean loss with the edge - without: -4
+    assert logits.grad[0, 0].item() == pytest.approx(0.5 * gap)  # ∂loss/∂p, on the logit
+    assert logits.grad[0, 1].item() == 0.0
+    # a step outside `valid` does not count
+    logits.grad = None
+    valid[0, 3] = False
+    model.masks.contrast_surrogate("s_to_r", loss, draws, valid, scale=1.0).backward()
+    assert logits.grad[0, 0].item() == pytest.approx(1.5 - 5.0)
+    # the L1 term's gradient is then w_i per edge (∂/∂p) as well
+    logits.grad = None
+    model.masks.sparsity().backward()
+    assert torch.allclose(logits.grad, torch.full_like(logits, model.config.w_s_r))
+
+
+@pytest.mark.parametrize("pixels", [False, True])
+def test_contrast_mode_draws_hard_masks_without_gradient_and_learns_through_the_loss(
+    pixels: bool,
+) -> None:
+    model = make_model(pixels, mask_gradient="contrast")
+    model.train()
+    sample = model.masks.sample((2, 3))
+    assert all(not m.requires_grad for m in sample.values())
+    assert set(sample["s_to_s"].unique().tolist()) <= {0.0, 1.0}
+    out = model.loss(make_batch(pixels))
+    assert out.terms["mask_contrast"].item() == 0.0
+    out.total.backward()
+    for key, logits in model.masks.logits.items():
+        assert logits.grad is not None and torch.isfinite(logits.grad).all(), key
+    assert model.masks.logits["s_to_s"].grad.abs().sum() > 0
+    if pixels:
+        assert model.masks.logits["s_to_o"].grad.abs().sum() > 0
+    model.eval()  # evaluation reads binary masks and adds no contrast term
+    assert "mask_contrast" not in model.loss(make_batch(pixels)).terms

@@ -26,7 +26,7 @@ import pytest
 import torch
 from rerun.chunk import RrdReader
 
-from pixel_fans.checkpoint import checkpoint_paths, load_checkpoint, load_latest
+from pixel_fans.checkpoint import FORMAT_VERSION, checkpoint_paths, load_checkpoint, load_latest
 from pixel_fans.config import preset_defaults
 from pixel_fans.train import main
 
@@ -112,9 +112,10 @@ def test_checkpoint_with_a_pickle_payload_is_refused_and_never_runs(
     run_dir = _copy(finished_run, tmp_path)
     marker, probe = tmp_path / "payload-ran", tmp_path / "payload-ran-in-probe"
     evil = run_dir / "checkpoints" / "step_000000999.pt"
-    torch.save({"format_version": 1, "step": 999, "evil": _WritesAFile(marker)}, evil)
-    torch.save({"format_version": 1, "evil": _WritesAFile(probe)}, tmp_path / "probe.pt")
-    torch.load(tmp_path / "probe.pt", weights_only=False)  # a live payload: unsafe loading runs it
+    torch.save({"format_version": FORMAT_VERSION, "step": 999, "evil": _WritesAFile(marker)}, evil)
+    probe_file = tmp_path / "probe.pt"
+    torch.save({"format_version": FORMAT_VERSION, "evil": _WritesAFile(probe)}, probe_file)
+    torch.load(probe_file, weights_only=False)  # a live payload: unsafe loading runs it
     assert probe.exists()
     before = {p.name: _digest(p) for p in run_dir.rglob("*") if p.is_file()}
 

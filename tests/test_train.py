@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 
 from pixel_fans.config import TrainConfig, preset_defaults
+from pixel_fans.model_training import model_config
 from pixel_fans.train import parse_config
 from pixel_fans.trainer import run
 
@@ -64,6 +65,22 @@ def test_ablation_switches(tmp_path: Path, switch: str) -> None:
     if switch == "no_masks":
         assert all(v == 1 for mask in graph["masks"].values() for row in mask["values"]
                    for v in row)
+
+
+@pytest.mark.parametrize("mask_gradient", ["straight_through", "contrast"])
+def test_graph_learning_options_reach_the_model(tmp_path: Path, mask_gradient: str) -> None:
+    config = debug_config(tmp_path, task=SYMBOLIC, pixels=False, total_steps=50, eval_every=0,
+                          sparsity_weight=1.0, mask_warmup_updates=1, mask_gradient=mask_gradient)
+    model = model_config(config)
+    assert (model.k_sparse, model.mask_warmup_steps, model.mask_gradient) == (
+        1.0, 1, mask_gradient)
+    assert model.mask_anneal_steps == config.init_updates - 1  # the anneal follows the warm-up
+    run(config)
+    sparse = [row["init/loss/sparse"] for row in metrics(tmp_path / "run")
+              if "init/loss/sparse" in row]
+    assert len(sparse) == config.init_updates
+    assert sparse[0] == 0.0 and all(value > 0 for value in sparse[1:])  # none in the warm-up
+    assert (tmp_path / "run" / "graph.json").exists()
 
 
 def test_same_seed_same_metrics(tmp_path: Path) -> None:

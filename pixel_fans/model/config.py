@@ -12,6 +12,7 @@ from dataclasses import dataclass, replace
 from pixel_fans.envs.spec import EnvSpec
 
 SMOOTHNESS_KINDS = ("plain", "ma", "ema")
+MASK_GRADIENTS = ("straight_through", "contrast", "relaxed")
 THETA_POSTERIORS = ("segment", "step")
 
 
@@ -50,14 +51,19 @@ class FNVAEConfig:
     """Initial mask logit: masks start dense (σ(3) ≈ 0.95) and the L1 term prunes them."""
     mask_threshold: float = 0.5
     """An edge is read as present when σ(logit) > this (binary masks, graph.json, s^min)."""
-    mask_straight_through: bool = True
-    """Training masks are hard Bernoulli draws with the relaxed gradient (see `masks.py`)."""
+    mask_gradient: str = "straight_through"
+    """How mask logits learn (see `masks.py`): `straight_through` (hard Bernoulli draws, the
+    Gumbel-sigmoid relaxation's gradient), `contrast` (hard draws; each edge's gradient is the
+    loss with it drawn minus without, over the batch's steps) or `relaxed` (soft draws)."""
     mask_tau_start: float = 1.0
     """Gumbel-sigmoid temperature at update 0."""
     mask_tau_end: float = 0.2
     """Gumbel-sigmoid temperature after `mask_anneal_steps` updates (linear in between)."""
     mask_anneal_steps: int = 5000
-    """Updates over which the temperature is annealed (`FNVAE.anneal(step)`)."""
+    """Updates over which the temperature is annealed (`FNVAE.anneal(step)`), after the warm-up."""
+    mask_warmup_steps: int = 0
+    """First updates in which the networks fit under fixed dense masks (no logit gradient, no
+    sparsity term) before the graph is learned; 0 (the paper) learns it from the first update."""
     k_rec: float = 0.8
     """k1: weight of the reconstruction terms (D.4)."""
     k_pred: float = 0.8
@@ -116,8 +122,14 @@ class FNVAEConfig:
             )
         if len(self.cnn_filters) != len(self.cnn_kernels):
             raise ValueError("cnn_filters and cnn_kernels must have the same length")
+        if self.mask_gradient not in MASK_GRADIENTS:
+            raise ValueError(
+                f"mask_gradient must be one of {MASK_GRADIENTS}, got {self.mask_gradient}"
+            )
         if not 0.0 < self.mask_threshold < 1.0:
             raise ValueError(f"mask_threshold must lie in (0, 1), got {self.mask_threshold}")
+        if self.mask_warmup_steps < 0 or self.mask_anneal_steps < 0:
+            raise ValueError("mask_warmup_steps and mask_anneal_steps must be >= 0")
         if self.latent_dim < 1 or self.smooth_window < 1:
             raise ValueError("latent_dim and smooth_window must be >= 1")
 

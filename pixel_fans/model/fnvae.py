@@ -31,7 +31,7 @@ from pixel_fans.model.decoders import (
 from pixel_fans.model.factored import FactoredDynamics
 from pixel_fans.model.graph import LearnedGraph, MaskData
 from pixel_fans.model.losses import compute_terms, weighted_total
-from pixel_fans.model.masks import GraphMasks
+from pixel_fans.model.masks import GraphMasks, MaskedInput
 from pixel_fans.model.state_inference import StateInference
 from pixel_fans.model.types import (
     Carry,
@@ -285,12 +285,15 @@ class FNVAE(nn.Module):
     # --- the graph -----------------------------------------------------------------------------
 
     def anneal(self, step: int) -> float:
-        """Set the mask temperature for update `step` (linear schedule); returns τ."""
+        """Set the mask warm-up and temperature for update `step` (see `masks.py`); returns τ."""
         return self.masks.anneal(step)
 
     def freeze_graph(self) -> None:
         """Fix the masks (Alg. A2 after model initialisation: updateG = False)."""
         self.masks.freeze()
+        for module in self.modules():
+            if isinstance(module, MaskedInput):
+                module.freeze()
 
     def graph(self) -> LearnedGraph:
         """The learned graph (binary values and probabilities, named rows and columns)."""

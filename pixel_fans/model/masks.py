@@ -5,14 +5,28 @@ columns their possible parents, the layout of graph.json. Its edge probability i
 
 - Training (and the graph not frozen): a relaxed sample σ((l + log u − log(1 − u)) / τ),
   u ~ U(0, 1) — the binary-concrete / Gumbel-sigmoid relaxation — drawn independently for every
-  step of the batch (`sample(shape)`). With `mask_straight_through` (default) the forward pass
-  uses the hard sample 1(relaxed > 0.5), which is exactly Bernoulli(σ(l)), and the gradient is
-  the relaxed one. Why hard draws: with a soft mask M the networks can undo the L1 pressure by
-  scaling up the weights behind M (only M·w is identified), while a parent that is sometimes
-  absent must be either needed or ignored. (Measured on the linear-Gaussian sanity process, hard
-  draws alone did not prune the spurious θ^s edges; hard draws with `MaskedInput` did.) The
-  temperature τ is annealed linearly from `mask_tau_start` to
-  `mask_tau_end` over `mask_anneal_steps` updates by `GraphMasks.anneal(step)`.
+  step of the batch (`sample(shape)`). With `mask_gradient = "straight_through"` (default) the
+  forward pass uses the hard sample 1(relaxed > 0.5), which is exactly Bernoulli(σ(l)), and the
+  gradient is the relaxed one; `"relaxed"` uses the soft sample itself. Why hard draws: with a
+  soft mask M the networks can undo the L1 pressure by scaling up the weights behind M (only M·w
+  is identified), while a parent that is sometimes absent must be either needed or ignored.
+  (Measured on the linear-Gaussian sanity process, hard draws alone did not prune the spurious
+  θ^s edges; hard draws with `MaskedInput` did.) The temperature τ is annealed linearly from
+  `mask_tau_start` to `mask_tau_end` over `mask_anneal_steps` updates by `GraphMasks.anneal`.
+- `mask_gradient = "contrast"`: the same hard draws carry no gradient; instead, since every step
+  draws its own graph, the loss of child i at the steps where edge j→i was drawn and at those
+  where it was not estimates ∂E[L]/∂p = E[L | edge] − E[L | no edge] (`contrast_surrogate`; the
+  estimator of ENCO, Lippe et al. 2022), and the logit moves by that derivative plus the L1
+  weight's, both taken with respect to the edge probability p = σ(l) — the natural gradient of a
+  Bernoulli logit, whose Fisher information is σ'(l). Two traps of the straight-through gradient
+  go away: the gradient of a needed parent that the networks have fit is ≈ 0 to first order, so
+  the L1 term alone erodes it; and a logit that saturated early (σ' ≈ 0) never moves again, so
+  a proxy parent (one that helped only on the steps that dropped the true one, before those
+  became rare) stays. Here an edge stays while its measured benefit exceeds its L1 weight.
+- Warm-up: for the first `mask_warmup_steps` updates the draws come from detached logits and
+  the sparsity term is zero, so the networks fit before any edge is judged; the anneal starts
+  after it. Judged from the first update, an unfitted network gains nothing from a true parent,
+  and a strong L1 prunes it for good (a pruned edge is rarely drawn, so rarely tested).
 - Evaluation, or after `freeze()` (Alg. A1 with updateG = False): the binary mask
   1(σ(l) > `mask_threshold`), so a pruned parent has exactly no effect.
 
@@ -101,22 +115,29 @@ class MaskedInput(nn.Module):
     """x `(..., in)`, mask `(..., in)` → mask ⊙ x + (1 − mask) ⊙ x̄ with x̄ the running mean of x.
 
     x̄ is a buffer that moves (momentum `momentum`, like BatchNorm's statistics) only while the
-    masks are being learned — training mode with a relaxed mask that carries gradient; in eval
-    mode and once the graph is frozen it is fixed, so a blocked parent gives a constant input.
+    graph is being learned — training mode, before `freeze()`; in eval mode and once the graph
+    is frozen it is fixed, so a blocked parent gives a constant input.
     """
 
     mean: torch.Tensor
+    tracking: torch.Tensor
 
     def __init__(self, dim: int, momentum: float = 0.02) -> None:
         super().__init__()
         self.momentum = momentum
         self.register_buffer("mean", torch.zeros(dim))
+        self.register_buffer("tracking", torch.tensor(True))
+
+    def freeze(self) -> None:
+        """Stop moving x̄ (the graph is fixed from now on)."""
+        self.tracking.fill_(False)
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        if self.training and mask.requires_grad:
+        if self.training and bool(self.tracking):
             with torch.no_grad():
                 self.mean.lerp_(x.reshape(-1, x.shape[-1]).mean(0).to(self.mean), self.momentum)
-        return x * mask + (1.0 - mask) * self.mean
+        # A copy: a later call in the same forward pass moves the buffer in place.
+        return x * mask + (1.0 - mask) * self.mean.clone()
 
 
 class GraphMasks(nn.Module):
@@ -124,6 +145,7 @@ class GraphMasks(nn.Module):
 
     temperature: torch.Tensor
     frozen: torch.Tensor
+    warming_up: torch.Tensor
 
     def __init__(self, dims: ModelDims, config: FNVAEConfig) -> None:
         super().__init__()
@@ -139,11 +161,14 @@ class GraphMasks(nn.Module):
             self.logits.requires_grad_(False)
         self.register_buffer("temperature", torch.tensor(config.mask_tau_start))
         self.register_buffer("frozen", torch.tensor(False))
+        self.register_buffer("warming_up", torch.tensor(config.mask_warmup_steps > 0))
 
     def anneal(self, step: int) -> float:
-        """Set the relaxation temperature for update `step`; returns it."""
+        """Set the warm-up flag and the relaxation temperature for update `step`; returns τ."""
         c = self.config
-        tau = linear_temperature(step, c.mask_tau_start, c.mask_tau_end, c.mask_anneal_steps)
+        self.warming_up.fill_(step < c.mask_warmup_steps)
+        tau = linear_temperature(step - c.mask_warmup_steps, c.mask_tau_start, c.mask_tau_end,
+                                 c.mask_anneal_steps)
         self.temperature.fill_(tau)
         return tau
 
@@ -176,18 +201,52 @@ class GraphMasks(nn.Module):
             if not self.config.learn_masks:
                 out[key] = torch.ones_like(logits)
             elif self.relaxed:
+                detached = bool(self.warming_up) or self.config.mask_gradient == "contrast"
+                logits = logits.detach() if detached else logits
                 out[key] = gumbel_sigmoid(logits.expand(*shape, *logits.shape),
                                           float(self.temperature),
-                                          self.config.mask_straight_through)
+                                          self.config.mask_gradient != "relaxed")
             else:
                 out[key] = self.binary(key)
         return out
 
+    @property
+    def contrasting(self) -> bool:
+        """Whether this forward pass's logits learn by `contrast_surrogate`."""
+        return (self.relaxed and not bool(self.warming_up)
+                and self.config.mask_gradient == "contrast")
+
+    def contrast_surrogate(
+        self, key: str, loss: torch.Tensor, draws: torch.Tensor, valid: torch.Tensor,
+        scale: float,
+    ) -> torch.Tensor:
+        """A zero-valued term whose gradient on mask `key`'s logits is scale·(mean loss where
+        the edge was drawn − mean loss where it was not): ∂loss/∂p, applied to the logit.
+
+        loss `(B, T, rows)` per child and step, draws `(B, T, rows, cols)` the 0/1 masks used,
+        valid `(B, T)` the steps that count; scale: the term's weight times the fraction of
+        steps it is averaged over, so the gradient is that of the weighted total.
+        """
+        weight = valid.to(loss.dtype)[..., None, None]
+        on, off = draws * weight, (1.0 - draws) * weight
+        per_edge = loss.detach().unsqueeze(-1)
+        mean_on = (per_edge * on).sum((0, 1)) / on.sum((0, 1)).clamp_min(1.0)
+        mean_off = (per_edge * off).sum((0, 1)) / off.sum((0, 1)).clamp_min(1.0)
+        both = (on.sum((0, 1)) > 0) & (off.sum((0, 1)) > 0)  # else no contrast to measure
+        gap = torch.where(both, mean_on - mean_off, torch.zeros_like(mean_on))
+        surrogate = scale * (self.logits[key] * gap).sum()
+        return surrogate - surrogate.detach()
+
     def sparsity(self) -> torch.Tensor:
-        """L_sparse = Σ_i w_i ‖C_i‖_1 on the edge probabilities (Eq. A6 / A12)."""
+        """L_sparse = Σ_i w_i ‖C_i‖_1 on the edge probabilities (Eq. A6 / A12); 0 during the
+        warm-up. With the contrast gradient its logit gradient is w_i (∂/∂p), not w_i·σ'(l)."""
         total = self.logits[next(iter(self.specs))].new_zeros(())
-        if not self.config.learn_masks:
+        if not self.config.learn_masks or bool(self.warming_up):
             return total
         for key, spec in self.specs.items():
-            total = total + spec.weight * self.probs(key).sum()
+            probs = self.probs(key)
+            if self.contrasting:  # the gradient with respect to p, like the contrast's
+                logits = self.logits[key]
+                probs = probs.detach() + (logits - logits.detach())
+            total = total + spec.weight * probs.sum()
         return total
