@@ -9,12 +9,22 @@ Trains the symbolic FN-VAE world model alone (no policy learning) on random-poli
   each episode, i.e. that episode's segment posterior) and the true factors, best latent dim;
 * whether the learned s^min equals the true compact set.
 
-Training recipe (the one validated on a linear process in the model's own sanity check): tiny
-sizes widened to 64 hidden units, Adam with the model's parameter groups, batches of 32
-sequences that each span `EPISODES_PER_SEQUENCE` consecutive episodes (so θ's change across an
-episode boundary is inside the sequence), mask temperature annealed over 1000 updates. Training
-sequences keep `--window` steps on each side of the boundary (the LSTM over 50 steps instead of
-100); evaluation reads whole episodes. The CI baseline runs before training, outside its budget.
+Training recipe: tiny sizes widened to 64 hidden units, Adam with the model's parameter groups,
+batches of 32 sequences that each span `EPISODES_PER_SEQUENCE` consecutive episodes (so θ's
+change across an episode boundary is inside the sequence); the networks first fit for
+`--mask-warmup` updates under the dense initial masks, then the graph is learned with the L1
+weight k4 = `--sparsity-weight` while the mask temperature anneals over 1000 updates, and it is
+read after `--updates` (1500: 200 updates at the final temperature). Training sequences keep
+`--window` steps on each side of the boundary (the LSTM over 50 steps instead of 100);
+evaluation reads whole episodes. The CI baseline runs before training, outside its budget.
+
+What the recipe's choices are measured against (seed 0; `pixel_fans.model.masks` says why):
+D.4's k4 = 0.1 keeps the edges from proxies of a parent (dims that carry θ or a parent's own
+information; C^{s→s} F1 0.58 with the warm-up, 0.56 without); k4 = 1.0 without the warm-up prunes
+true edges before the networks use them (C^{θs→s}, c^{s→r} F1 0). With the straight-through
+gradient, training on long after the anneal slowly erodes weak true edges (2290 updates: C^{s→s}
+0.89, C^{θs→s} 0.80); `--mask-gradient contrast` does not erode them but keeps proxy edges at
+k4 = 1.0 (1962 updates: 0.82, 0.75) and loses weak true ones at k4 = 3.0 (C^{a→s} 0.86).
 """
 
 from __future__ import annotations
@@ -109,16 +119,16 @@ def sequences(
 
 def train_model(
     data: Episodes, updates: int, minutes: float, seed: int, window: int | None = None,
-    log: bool = True, **overrides: float,
+    log: bool = True, **overrides: object,
 ) -> tuple[FNVAE, int, float]:
     """Train until `updates` or `minutes` run out; returns the model, updates done, seconds.
 
     overrides: FNVAEConfig fields on top of the recipe (e.g. mask_learning_rate)."""
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed + 1)
-    config = FNVAEConfig.tiny(inference_hidden=64, lstm_hidden=64, cf_dynamics_hidden=32,
-                              dynamics_hidden=32, decoder_hidden=64, mask_anneal_steps=1000,
-                              **overrides)
+    recipe = dict(inference_hidden=64, lstm_hidden=64, cf_dynamics_hidden=32, dynamics_hidden=32,
+                  decoder_hidden=64, mask_anneal_steps=1000, k_sparse=1.0, mask_warmup_steps=300)
+    config = FNVAEConfig.tiny(**{**recipe, **overrides})
     model = FNVAE(data.spec, config)
     n_starts = len(data.obs) - EPISODES_PER_SEQUENCE + 1
     model.fit_normalization(sequences(data, np.arange(n_starts)))
@@ -203,14 +213,24 @@ def format_report(
 
 def main(argv: list[str] | None = None) -> str:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--minutes", type=float, default=8.0, help="training budget")
-    parser.add_argument("--updates", type=int, default=5000, help="at most this many updates")
+    parser.add_argument("--minutes", type=float, default=9.0,
+                        help="training budget (data and the CI baseline take ~30 s more)")
+    parser.add_argument("--updates", type=int, default=1500,
+                        help="at most this many updates (warm-up 300 + anneal 1000 + 200 at the "
+                             "final temperature)")
     parser.add_argument("--episodes", type=int, default=300)
     parser.add_argument("--episode-length", type=int, default=50)
     parser.add_argument("--window", type=int, default=25,
                         help="steps kept on each side of the episode boundary in training")
     parser.add_argument("--mask-lr", type=float, default=1e-2, help="Adam lr of mask logits")
     parser.add_argument("--mask-init", type=float, default=3.0, help="initial mask logit")
+    parser.add_argument("--sparsity-weight", type=float, default=1.0,
+                        help="k4, the weight of the masks' L1 term (D.4: 0.1)")
+    parser.add_argument("--mask-warmup", type=int, default=300,
+                        help="updates under the dense initial masks before the graph is learned")
+    parser.add_argument("--mask-gradient", default="straight_through",
+                        choices=("straight_through", "contrast", "relaxed"),
+                        help="how mask logits learn (FNVAEConfig.mask_gradient)")
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
@@ -221,7 +241,10 @@ def main(argv: list[str] | None = None) -> str:
     baseline_f1 = {k: f1_score(baseline[k], data.true_graph[k]) for k in SCORED_MASKS}
     model, updates, seconds = train_model(data, args.updates, args.minutes, args.seed, args.window,
                                          mask_learning_rate=args.mask_lr,
-                                         mask_init_logit=args.mask_init)
+                                         mask_init_logit=args.mask_init,
+                                         k_sparse=args.sparsity_weight,
+                                         mask_warmup_steps=args.mask_warmup,
+                                         mask_gradient=args.mask_gradient)
     report = format_report(evaluate_model(model, data), baseline_f1, data, updates, seconds,
                            baseline_seconds)
     print(report, flush=True)
