@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import cast
 
 import gymnasium as gym
 import numpy as np
@@ -29,10 +30,11 @@ def theta_vector(spec: EnvSpec, info: dict) -> np.ndarray:
     return np.array([theta[name] for name in spec.theta_names], np.float32)
 
 
-def to_env_action(action: np.ndarray, space: gym.spaces.Box) -> np.ndarray:
-    """[-1, 1] → the env's bounds."""
-    low, high = space.low, space.high
-    return (low + (np.asarray(action) + 1.0) * 0.5 * (high - low)).astype(space.dtype)
+def to_env_action(action: np.ndarray, space: gym.Space) -> np.ndarray:
+    """[-1, 1] → the bounds of the env's Box action space (every task's, checked at set-up)."""
+    box = cast(gym.spaces.Box, space)
+    low, high = box.low, box.high
+    return (low + (np.asarray(action) + 1.0) * 0.5 * (high - low)).astype(box.dtype)
 
 
 def evaluate(env: gym.Env, train_env: gym.Env, spec: EnvSpec, perception: Perception,
@@ -68,7 +70,7 @@ def evaluate(env: gym.Env, train_env: gym.Env, spec: EnvSpec, perception: Percep
     if video_path is not None and frames:
         from pixel_fans.viz.video import save_video
 
-        save_video(frames, video_path)
+        save_video(cast(list[np.ndarray], frames), video_path)  # rgb_array frames
     metrics = {"eval/return": float(np.mean(returns)), "eval/return_std": float(np.std(returns))}
     if "success" in info:
         metrics["eval/success"] = float(np.mean(successes))

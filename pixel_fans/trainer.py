@@ -60,8 +60,8 @@ class Trainer:
     def __init__(self, config: TrainConfig, run_dir: Path, device: torch.device) -> None:
         self.config, self.run_dir, self.device = config, run_dir, device
         pixels = resolve_pixels(config)
-        env_kwargs = dict(pixels=pixels, image_size=config.image_size,
-                          frame_stack=config.frame_stack, camera=config.camera)
+        env_kwargs: dict[str, Any] = dict(pixels=pixels, image_size=config.image_size,
+                                          frame_stack=config.frame_stack, camera=config.camera)
         try:
             self.env, self.spec = make_env(config.task, seed=derive_seed(config.seed, "env"),
                                            **env_kwargs)
@@ -180,7 +180,9 @@ class Trainer:
 
     def _policy_inputs(self, states: np.ndarray, truths: np.ndarray) -> PolicyInputs:
         config, d = self.config, states.shape[1]
-        state_index, theta_s_index, theta_r_index = tuple(range(d)), (), ()
+        state_index: tuple[int, ...] = tuple(range(d))
+        theta_s_index: tuple[int, ...] = ()
+        theta_r_index: tuple[int, ...] = ()
         if config.method == "fans":
             assert self.model is not None
             graph = self.model.graph()

@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from typing import cast
 
 os.environ.setdefault("LP_NUM_THREADS", "1")
 
@@ -23,6 +24,7 @@ import gymnasium as gym
 import numpy as np
 
 from pixel_fans.envs import MissingSuite, env_factory, make_env, task_names
+from pixel_fans.envs.base import NonStationaryEnv
 from pixel_fans.envs.rendering import MujocoCamera, MujocoScene
 
 
@@ -35,7 +37,8 @@ def env_rate(task: str, pixels: bool, image_size: int, steps: int) -> tuple[floa
     env, _ = make_env(task, pixels=pixels, image_size=image_size, seed=0)
     env.reset()
     rng = np.random.default_rng(0)
-    low, high = env.action_space.low, env.action_space.high
+    space = cast(gym.spaces.Box, env.action_space)
+    low, high = space.low, space.high
     stepping = resetting = 0.0
     resets = 0
     for _ in range(steps):
@@ -106,7 +109,7 @@ def main() -> None:
             print(f"{task:32} skipped: {error}")
             continue
         env, _ = make_env(task, pixels=True, image_size=args.image_size)
-        scene = env.unwrapped.mujoco_scene()
+        scene = cast(NonStationaryEnv, env.unwrapped).mujoco_scene()
         bare = bare_rate(scene, args.image_size, args.steps) if scene is not None else None
         env.close()
         bare_text = f"{bare:14.0f} {pixels / bare:6.2f}" if bare else f"{'-':>14} {'-':>6}"

@@ -154,12 +154,14 @@ def best_correlations(inferred: np.ndarray, truth: np.ndarray) -> list[tuple[flo
 def train(model: FNVAE, replay: ReplayBuffer, updates: int, batch_size: int, length: int,
           rng: np.random.Generator) -> list[float]:
     """`updates` Adam steps on replay windows (Alg. A1's model update); returns the totals."""
-    model.fit_normalization(to_model_batch(replay.sample_sequences(64, length, rng), "cpu"))
+    model.fit_normalization(to_model_batch(replay.sample_sequences(64, length, rng),
+                                           torch.device("cpu")))
     updater = ModelUpdater(model)
     totals = []
     for step in range(updates):
         model.anneal(step)
-        batch = to_model_batch(replay.sample_sequences(batch_size, length, rng), "cpu")
+        batch = to_model_batch(replay.sample_sequences(batch_size, length, rng),
+                               torch.device("cpu"))
         values = updater.update(batch)
         totals.append(values.get("loss/total", float("nan")))
     return totals
