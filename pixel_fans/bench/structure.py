@@ -14,17 +14,18 @@ batches of 32 sequences that each span `EPISODES_PER_SEQUENCE` consecutive episo
 change across an episode boundary is inside the sequence); the networks first fit for
 `--mask-warmup` updates under the dense initial masks, then the graph is learned with the L1
 weight k4 = `--sparsity-weight` while the mask temperature anneals over 1000 updates, and it is
-read after `--updates` (1500: 200 updates at the final temperature). Training sequences keep
+read after `--updates` (1800: 200 updates at the final temperature). Training sequences keep
 `--window` steps on each side of the boundary (the LSTM over 50 steps instead of 100);
 evaluation reads whole episodes. The CI baseline runs before training, outside its budget.
 
 What the recipe's choices are measured against (seed 0; `pixel_fans.model.masks` says why):
 D.4's k4 = 0.1 keeps the edges from proxies of a parent (dims that carry θ or a parent's own
-information; C^{s→s} F1 0.58 with the warm-up, 0.56 without); k4 = 1.0 without the warm-up prunes
-true edges before the networks use them (C^{θs→s}, c^{s→r} F1 0). With the straight-through
-gradient, training on long after the anneal slowly erodes weak true edges (2290 updates: C^{s→s}
-0.89, C^{θs→s} 0.80); `--mask-gradient contrast` does not erode them but keeps proxy edges at
-k4 = 1.0 (1962 updates: 0.82, 0.75) and loses weak true ones at k4 = 3.0 (C^{a→s} 0.86).
+information; C^{s→s} F1 0.58 with a warm-up, 0.56 without); k4 = 1.0 without a warm-up prunes
+true edges before the networks use them (C^{θs→s}, c^{s→r} F1 0). A 300-update warm-up, with θ
+not yet well inferred when the graph starts to learn, let s2 (which carries θ^s) replace θ^s and
+s1 as parents of s0 (C^{s→s} 0.89, C^{θs→s} 0.80, at 1500 and at 2290 updates alike); 600 fixes
+that. `--mask-gradient contrast` kept proxy edges at k4 = 1.0 (warm-up 300, 1962 updates:
+C^{s→s} 0.82, C^{θs→s} 0.75) and lost weak true ones at k4 = 3.0 (C^{a→s} 0.86).
 """
 
 from __future__ import annotations
@@ -127,7 +128,7 @@ def train_model(
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed + 1)
     recipe = dict(inference_hidden=64, lstm_hidden=64, cf_dynamics_hidden=32, dynamics_hidden=32,
-                  decoder_hidden=64, mask_anneal_steps=1000, k_sparse=1.0, mask_warmup_steps=300)
+                  decoder_hidden=64, mask_anneal_steps=1000, k_sparse=1.0, mask_warmup_steps=600)
     config = FNVAEConfig.tiny(**{**recipe, **overrides})
     model = FNVAE(data.spec, config)
     n_starts = len(data.obs) - EPISODES_PER_SEQUENCE + 1
@@ -215,8 +216,8 @@ def main(argv: list[str] | None = None) -> str:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=float, default=9.0,
                         help="training budget (data and the CI baseline take ~30 s more)")
-    parser.add_argument("--updates", type=int, default=1500,
-                        help="at most this many updates (warm-up 300 + anneal 1000 + 200 at the "
+    parser.add_argument("--updates", type=int, default=1800,
+                        help="at most this many updates (warm-up 600 + anneal 1000 + 200 at the "
                              "final temperature)")
     parser.add_argument("--episodes", type=int, default=300)
     parser.add_argument("--episode-length", type=int, default=50)
@@ -226,7 +227,7 @@ def main(argv: list[str] | None = None) -> str:
     parser.add_argument("--mask-init", type=float, default=3.0, help="initial mask logit")
     parser.add_argument("--sparsity-weight", type=float, default=1.0,
                         help="k4, the weight of the masks' L1 term (D.4: 0.1)")
-    parser.add_argument("--mask-warmup", type=int, default=300,
+    parser.add_argument("--mask-warmup", type=int, default=600,
                         help="updates under the dense initial masks before the graph is learned")
     parser.add_argument("--mask-gradient", default="straight_through",
                         choices=("straight_through", "contrast", "relaxed"),

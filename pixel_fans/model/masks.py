@@ -20,7 +20,7 @@ columns their possible parents, the layout of graph.json. Its edge probability i
   weight's, both taken with respect to the edge probability p = σ(l) — the natural gradient of a
   Bernoulli logit, whose Fisher information is σ'(l). Two traps of the straight-through gradient
   go away: the gradient of a needed parent that the networks have fit is ≈ 0 to first order, so
-  the L1 term alone erodes it; and a logit that saturated early (σ' ≈ 0) never moves again, so
+  the L1 term alone can erode it; and a logit that saturated early (σ' ≈ 0) never moves again, so
   a proxy parent (one that helped only on the steps that dropped the true one, before those
   became rare) stays. Here an edge stays while its measured benefit exceeds its L1 weight.
 - Warm-up: for the first `mask_warmup_steps` updates the draws come from detached logits and
