@@ -3,7 +3,8 @@
 Trains every method for every seed (each run a `python -m pixel_fans.train` process, `--workers`
 at a time, one torch thread each) and prints the mean and standard deviation over seeds of the
 final evaluation return, and the score normalised between SAC (0) and the Oracle (1). Each run
-keeps its run dir (metrics, checkpoints, graph) under --out.
+keeps its run dir (metrics, checkpoints, graph) under --out; running the script again resumes a
+run dir that holds a checkpoint and reads a finished one.
 """
 
 from __future__ import annotations
@@ -20,28 +21,37 @@ from pathlib import Path
 METHODS = ("fans", "sac", "oracle")
 
 
-def final_return(run_dir: Path) -> float:
-    """The run's `final/return` from its metrics.jsonl."""
-    for line in reversed((run_dir / "metrics.jsonl").read_text().splitlines()):
+def final_return(run_dir: Path) -> float | None:
+    """The run's `final/return` from its metrics.jsonl; None while it has not finished."""
+    metrics = run_dir / "metrics.jsonl"
+    lines = metrics.read_text().splitlines() if metrics.exists() else []
+    for line in reversed(lines):
         row = json.loads(line)
         if "final/return" in row:
             return float(row["final/return"])
-    raise RuntimeError(f"{run_dir} has no final/return: the run did not finish")
+    return None
 
 
-def train(task: str, method: str, seed: int, args: argparse.Namespace) -> float:
+def train(task: str, method: str, seed: int, args: argparse.Namespace) -> tuple[float, bool]:
+    """One run's final return, and whether this call trained (False: read a finished run)."""
     run_dir = Path(args.out) / f"{task}-{method}-{seed}"
     command = [sys.executable, "-m", "pixel_fans.train", "--task", task, "--symbolic",
                "--method", method, "--seed", str(seed), "--preset", args.preset,
                "--total-steps", str(args.steps), "--run-dir", str(run_dir), "--no-rerun",
                "--eval-episodes", str(args.eval_episodes), *args.extra]
+    finished = final_return(run_dir)
+    if finished is not None:  # a finished run is read, not run again
+        return finished, False
     if (run_dir / "checkpoints").is_dir():
         command = [sys.executable, "-m", "pixel_fans.train", "--resume", str(run_dir)]
     log = run_dir.parent / f"{run_dir.name}.log"
     run_dir.parent.mkdir(parents=True, exist_ok=True)
     with open(log, "a") as handle:
         subprocess.run(command, stdout=handle, stderr=subprocess.STDOUT, check=True)
-    return final_return(run_dir)
+    value = final_return(run_dir)
+    if value is None:
+        raise RuntimeError(f"{run_dir} has no final/return: the run did not finish")
+    return value, True
 
 
 def main() -> None:
@@ -61,11 +71,14 @@ def main() -> None:
     start = time.perf_counter()
     with ThreadPoolExecutor(args.workers) as pool:
         futures = {job: pool.submit(train, args.task, *job, args) for job in jobs}
-        results = {job: future.result() for job, future in futures.items()}
+        outcomes = {job: future.result() for job, future in futures.items()}
     minutes = (time.perf_counter() - start) / 60
+    results = {job: value for job, (value, _) in outcomes.items()}
+    read = sum(not trained for _, trained in outcomes.values())
     means = {m: statistics.mean(results[(m, s)] for s in range(args.seeds)) for m in METHODS}
     print(f"{args.task}, {args.seeds} seeds × {args.steps} policy steps (preset {args.preset}), "
-          f"{minutes:.0f} min on this machine")
+          f"{minutes:.0f} min on this machine" + (f" ({read} finished runs read from {args.out})"
+                                                  if read else ""))
     print(f"{'method':8} {'final return':>14} {'± std':>8} {'normalised':>11}  per seed")
     span = means["oracle"] - means["sac"]
     for method in METHODS:
