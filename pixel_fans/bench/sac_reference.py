@@ -78,18 +78,17 @@ def train(implementation: str, seed: int, args: argparse.Namespace) -> tuple[flo
         command = [sys.executable, "-m", "pixel_fans.bench.sac_reference", "--env", args.env,
                    "--steps", str(args.steps), "--random-steps", str(args.random_steps),
                    "--eval-episodes", str(args.eval_episodes), "--reference-seed", str(seed)]
+    elif (run_dir / "checkpoints").is_dir():  # interrupted: continue it
+        command = [sys.executable, "-m", "pixel_fans.train", "--resume", str(run_dir)]
     else:
-        episodes, rest = divmod(args.random_steps, args.episode_length)
-        if rest or episodes < 1:
-            raise SystemExit(f"--random-steps {args.random_steps} must be a positive multiple of "
-                             f"the episode length {args.episode_length}")
         command = [sys.executable, "-m", "pixel_fans.train", "--task", f"gym:{args.env}",
                    "--method", "sac", "--seed", str(seed), "--preset", "cpu",
-                   "--total-steps", str(args.steps), "--init-episodes", str(episodes),
+                   "--total-steps", str(args.steps),
+                   "--init-episodes", str(args.random_steps // args.episode_length),
                    "--start-steps", "0", "--eval-every", "0",
                    "--eval-episodes", str(args.eval_episodes), "--run-dir", str(run_dir),
                    "--no-rerun"]
-    with open(log, "w") as handle:
+    with open(log, "a") as handle:
         subprocess.run(command, stdout=handle, stderr=subprocess.STDOUT, check=True)
     value = _sb3_result(log) if implementation == "sb3" else final_return(run_dir)
     if value is None:
@@ -119,6 +118,9 @@ def main() -> None:
         print(json.dumps({"final_return": value}), flush=True)
         return
 
+    if args.random_steps < args.episode_length or args.random_steps % args.episode_length:
+        raise SystemExit(f"--random-steps {args.random_steps} must be a positive multiple of "
+                         f"the episode length {args.episode_length}")
     try:
         sb3_version = importlib.metadata.version("stable-baselines3")
     except importlib.metadata.PackageNotFoundError:
