@@ -15,8 +15,10 @@ import statistics
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import TypeVar
 
 METHODS = ("fans", "sac", "oracle")
 
@@ -32,26 +34,53 @@ def final_return(run_dir: Path) -> float | None:
     return None
 
 
-def train(task: str, method: str, seed: int, args: argparse.Namespace) -> tuple[float, bool]:
-    """One run's final return, and whether this call trained (False: read a finished run)."""
-    run_dir = Path(args.out) / f"{task}-{method}-{seed}"
-    command = [sys.executable, "-m", "pixel_fans.train", "--task", task, "--symbolic",
-               "--method", method, "--seed", str(seed), "--preset", args.preset,
-               "--total-steps", str(args.steps), "--run-dir", str(run_dir), "--no-rerun",
-               "--eval-episodes", str(args.eval_episodes), *args.extra]
+def train_run(run_dir: Path, command: list[str]) -> tuple[float, bool]:
+    """A `python -m pixel_fans.train` run into `run_dir`: read if it finished, resumed if it has
+    a checkpoint, else started with `command` (output appended to RUN_DIR.log).
+
+    Returns its final return and whether this call trained (False: a finished run was read)."""
     finished = final_return(run_dir)
-    if finished is not None:  # a finished run is read, not run again
+    if finished is not None:
         return finished, False
     if (run_dir / "checkpoints").is_dir():
         command = [sys.executable, "-m", "pixel_fans.train", "--resume", str(run_dir)]
-    log = run_dir.parent / f"{run_dir.name}.log"
     run_dir.parent.mkdir(parents=True, exist_ok=True)
-    with open(log, "a") as handle:
+    with open(run_dir.parent / f"{run_dir.name}.log", "a") as handle:
         subprocess.run(command, stdout=handle, stderr=subprocess.STDOUT, check=True)
     value = final_return(run_dir)
     if value is None:
         raise RuntimeError(f"{run_dir} has no final/return: the run did not finish")
     return value, True
+
+
+Job = TypeVar("Job")
+
+
+def run_jobs(
+    jobs: list[Job], train: Callable[[Job], tuple[float, bool]], workers: int, out: str
+) -> tuple[dict[Job, float], str]:
+    """`train` every job, `workers` at a time: the final returns by job, and a note of the wall
+    time (and of how many finished runs were only read)."""
+    start = time.perf_counter()
+    with ThreadPoolExecutor(workers) as pool:
+        futures = {job: pool.submit(train, job) for job in jobs}
+        outcomes = {job: future.result() for job, future in futures.items()}
+    minutes = (time.perf_counter() - start) / 60
+    read = sum(not trained for _, trained in outcomes.values())
+    note = f"{minutes:.0f} min on this machine"
+    if read:
+        note += f" ({read} finished runs read from {out})"
+    return {job: value for job, (value, _) in outcomes.items()}, note
+
+
+def train(job: tuple[str, int], args: argparse.Namespace) -> tuple[float, bool]:
+    method, seed = job
+    run_dir = Path(args.out) / f"{args.task}-{method}-{seed}"
+    return train_run(run_dir, [
+        sys.executable, "-m", "pixel_fans.train", "--task", args.task, "--symbolic",
+        "--method", method, "--seed", str(seed), "--preset", args.preset,
+        "--total-steps", str(args.steps), "--run-dir", str(run_dir), "--no-rerun",
+        "--eval-episodes", str(args.eval_episodes), *args.extra])
 
 
 def main() -> None:
@@ -68,17 +97,10 @@ def main() -> None:
     args = parser.parse_args()
 
     jobs = [(method, seed) for seed in range(args.seeds) for method in METHODS]
-    start = time.perf_counter()
-    with ThreadPoolExecutor(args.workers) as pool:
-        futures = {job: pool.submit(train, args.task, *job, args) for job in jobs}
-        outcomes = {job: future.result() for job, future in futures.items()}
-    minutes = (time.perf_counter() - start) / 60
-    results = {job: value for job, (value, _) in outcomes.items()}
-    read = sum(not trained for _, trained in outcomes.values())
+    results, timing = run_jobs(jobs, lambda job: train(job, args), args.workers, args.out)
     means = {m: statistics.mean(results[(m, s)] for s in range(args.seeds)) for m in METHODS}
     print(f"{args.task}, {args.seeds} seeds × {args.steps} policy steps (preset {args.preset}), "
-          f"{minutes:.0f} min on this machine" + (f" ({read} finished runs read from {args.out})"
-                                                  if read else ""))
+          f"{timing}")
     print(f"{'method':8} {'final return':>14} {'± std':>8} {'normalised':>11}  per seed")
     span = means["oracle"] - means["sac"]
     for method in METHODS:

@@ -26,11 +26,9 @@ import json
 import statistics
 import subprocess
 import sys
-import time
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from pixel_fans.bench.learning import final_return
+from pixel_fans.bench.learning import run_jobs, train_run
 
 IMPLEMENTATIONS = ("pixel_fans", "sb3")
 
@@ -65,34 +63,34 @@ def _sb3_result(log: Path) -> float | None:
         return None
 
 
-def train(implementation: str, seed: int, args: argparse.Namespace) -> tuple[float, bool]:
+def train(job: tuple[str, int], args: argparse.Namespace) -> tuple[float, bool]:
     """One run's final return, and whether this call trained (False: read a finished run)."""
+    implementation, seed = job
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     name = f"{implementation}-{seed}"
-    run_dir, log = out / name, out / f"{name}.log"
-    finished = _sb3_result(log) if implementation == "sb3" else final_return(run_dir)
-    if finished is not None:  # a finished run is read, not run again
+    if implementation != "sb3":
+        run_dir = out / name
+        return train_run(run_dir, [
+            sys.executable, "-m", "pixel_fans.train", "--task", f"gym:{args.env}",
+            "--method", "sac", "--seed", str(seed), "--preset", "cpu",
+            "--total-steps", str(args.steps),
+            "--init-episodes", str(args.random_steps // args.episode_length),
+            "--start-steps", "0", "--eval-every", "0", "--eval-episodes", str(args.eval_episodes),
+            "--run-dir", str(run_dir), "--no-rerun"])
+    log = out / f"{name}.log"
+    finished = _sb3_result(log)
+    if finished is not None:
         return finished, False
-    if implementation == "sb3":
-        command = [sys.executable, "-m", "pixel_fans.bench.sac_reference", "--env", args.env,
-                   "--steps", str(args.steps), "--random-steps", str(args.random_steps),
-                   "--eval-episodes", str(args.eval_episodes), "--reference-seed", str(seed)]
-    elif (run_dir / "checkpoints").is_dir():  # interrupted: continue it
-        command = [sys.executable, "-m", "pixel_fans.train", "--resume", str(run_dir)]
-    else:
-        command = [sys.executable, "-m", "pixel_fans.train", "--task", f"gym:{args.env}",
-                   "--method", "sac", "--seed", str(seed), "--preset", "cpu",
-                   "--total-steps", str(args.steps),
-                   "--init-episodes", str(args.random_steps // args.episode_length),
-                   "--start-steps", "0", "--eval-every", "0",
-                   "--eval-episodes", str(args.eval_episodes), "--run-dir", str(run_dir),
-                   "--no-rerun"]
-    with open(log, "a") as handle:
-        subprocess.run(command, stdout=handle, stderr=subprocess.STDOUT, check=True)
-    value = _sb3_result(log) if implementation == "sb3" else final_return(run_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    with open(log, "w") as handle:
+        subprocess.run([sys.executable, "-m", "pixel_fans.bench.sac_reference", "--env", args.env,
+                        "--steps", str(args.steps), "--random-steps", str(args.random_steps),
+                        "--eval-episodes", str(args.eval_episodes),
+                        "--reference-seed", str(seed)],
+                       stdout=handle, stderr=subprocess.STDOUT, check=True)
+    value = _sb3_result(log)
     if value is None:
-        raise RuntimeError(f"{run_dir} has no final/return: the run did not finish")
+        raise RuntimeError(f"{log} ends without the run's final return")
     return value, True
 
 
@@ -127,17 +125,10 @@ def main() -> None:
         raise SystemExit("Stable-Baselines3 is not installed: pip install -e '.[reference]'"
                          ) from None
     jobs = [(impl, seed) for seed in range(args.seeds) for impl in IMPLEMENTATIONS]
-    start = time.perf_counter()
-    with ThreadPoolExecutor(args.workers) as pool:
-        futures = {job: pool.submit(train, *job, args) for job in jobs}
-        outcomes = {job: future.result() for job, future in futures.items()}
-    minutes = (time.perf_counter() - start) / 60
-    results = {job: value for job, (value, _) in outcomes.items()}
-    read = sum(not trained for _, trained in outcomes.values())
+    results, timing = run_jobs(jobs, lambda job: train(job, args), args.workers, args.out)
     print(f"{args.env}: {args.random_steps} random + {args.steps} learning env steps, "
           f"{args.seeds} seeds, final return over {args.eval_episodes} deterministic episodes; "
-          f"{minutes:.0f} min on this machine" + (f" ({read} finished runs read from {args.out})"
-                                                  if read else ""))
+          f"{timing}")
     print(f"{'SAC':24} {'final return':>13} {'± std':>8}  per seed")
     labels = {"pixel_fans": "pixel_fans", "sb3": f"Stable-Baselines3 {sb3_version}"}
     for impl in IMPLEMENTATIONS:
