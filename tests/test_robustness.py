@@ -29,6 +29,9 @@ from rerun.chunk import RrdReader
 from pixel_fans.checkpoint import FORMAT_VERSION, checkpoint_paths, load_checkpoint, load_latest
 from pixel_fans.config import preset_defaults
 from pixel_fans.train import main
+from pixel_fans.viz.__main__ import find_recording
+from pixel_fans.viz.screenshot import headless_viewer
+from pixel_fans.viz.summary import RecordingSummary, summarize
 
 SYMBOLIC = "synthetic_fnmdp"  # 50 steps per episode, no simulator start-up cost
 INTERRUPT_BUDGET = 90
@@ -198,7 +201,23 @@ def test_signal_checkpoints_flushes_the_recording_and_resume_finishes(
     assert metrics.startswith(old_metrics) and len(metrics) > len(old_metrics)
     assert any("final/return" in row for row in _rows(run.run_dir))
     assert _digest(recording) == old_recording  # the resumed run records into recording.1.rrd
-    RrdReader(run.run_dir / "recording.1.rrd").store()
+    first, resumed = summarize(recording), summarize(run.run_dir / "recording.1.rrd")
+    assert resumed.recording_id == first.recording_id  # so the viewer shows one recording
+    first_steps, resumed_steps = _step_range(first), _step_range(resumed)
+    assert first_steps[1] <= resumed_steps[0] < resumed_steps[1]
+
+    with headless_viewer(find_recording(run.run_dir)) as client:  # both parts, as the CLI opens
+        recordings = [r for r in client.get_state().recordings
+                      if r.store_id.startswith("Recording")]
+        assert len(recordings) == 1
+        steps = next(t for t in recordings[0].timelines if t.name == "step")
+        assert (steps.start, steps.end) == (first_steps[0], resumed_steps[1])
+
+
+def _step_range(summary: RecordingSummary) -> tuple[int, int]:
+    ranges = [entity.ranges["step"] for entity in summary.entities.values()
+              if "step" in entity.ranges]
+    return min(low for low, _ in ranges), max(high for _, high in ranges)
 
 
 def test_kill_9_loses_nothing_logged_and_resume_appends(

@@ -96,7 +96,8 @@ def main() -> None:
     parser.add_argument("extra", nargs="*", help="more flags for every run (after --)")
     args = parser.parse_args()
 
-    jobs = [(method, seed) for seed in range(args.seeds) for method in METHODS]
+    # FANS-RL runs first: they take about twice as long, so starting them early ends sooner
+    jobs = [(method, seed) for method in METHODS for seed in range(args.seeds)]
     results, timing = run_jobs(jobs, lambda job: train(job, args), args.workers, args.out)
     means = {m: statistics.mean(results[(m, s)] for s in range(args.seeds)) for m in METHODS}
     print(f"{args.task}, {args.seeds} seeds × {args.steps} policy steps (preset {args.preset}), "

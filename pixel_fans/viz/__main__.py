@@ -1,12 +1,14 @@
 """`python -m pixel_fans.viz RUN_DIR`: open, summarise or photograph a run's Rerun recording,
 or replay its checkpoint into a new one.
 
-    python -m pixel_fans.viz runs/x                     # open runs/x/recording.rrd in the viewer
+    python -m pixel_fans.viz runs/x                     # open runs/x's recording in the viewer
     python -m pixel_fans.viz runs/x --summary           # entities, rows, time ranges (no display)
     python -m pixel_fans.viz runs/x --screenshot a.png [--view graph] [--step 500] [--size 1400x900]
     python -m pixel_fans.viz --replay runs/x [--episodes 3] [--out runs/x/replay.rrd]
 
-RUN_DIR may also be a .rrd path (not with --replay, which needs the run's config and checkpoints;
+A run directory's recording is recording.rrd and, after a resume, recording.1.rrd, ... under one
+recording id: all parts are opened, summarised and photographed together. RUN_DIR may also be a
+.rrd path, taken alone (not with --replay, which needs the run's config and checkpoints;
 --summary and --screenshot then apply to the replay's recording). Bad input (no recording, unknown
 view, no run to replay) prints one line on stderr and exits with 2; a viewer that cannot start
 exits with 1.
@@ -19,6 +21,8 @@ import subprocess
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+
+from pixel_fans.viz.recording_files import recording_parts
 
 RECORDING_NAME = "recording.rrd"
 
@@ -55,16 +59,17 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def find_recording(run: Path) -> Path:
-    """`run` itself when it is a .rrd file, else `run/recording.rrd`; BadInput when missing."""
+def find_recording(run: Path) -> list[Path]:
+    """`[run]` when it is a .rrd file, else the parts of `run/recording.rrd`; BadInput when
+    missing."""
     if run.is_file():
         if run.suffix != ".rrd":
             raise BadInput(f"{run} is not a .rrd file")
-        return run
+        return [run]
     if run.is_dir():
         candidate = run / RECORDING_NAME
         if candidate.is_file():
-            return candidate
+            return recording_parts(candidate)
         raise BadInput(f"no {RECORDING_NAME} in {run} (was the run made with --no-rerun, or saved "
                        "elsewhere with --rerun-save? pass the .rrd path)")
     raise BadInput(f"{run} does not exist")
@@ -80,16 +85,16 @@ def _window_size(text: str) -> tuple[int, int]:
     return width, height
 
 
-def _open_in_viewer(rrd: Path) -> int:
+def _open_in_viewer(rrds: list[Path]) -> int:
     from pixel_fans.viz.screenshot import rerun_binary
     from pixel_fans.viz.sinks import has_display
 
     if not has_display():
-        print(f"pixel_fans.viz: no display to open {rrd}; use --summary or --screenshot OUT.png",
-              file=sys.stderr)
+        print(f"pixel_fans.viz: no display to open {rrds[0]}; use --summary or --screenshot "
+              "OUT.png", file=sys.stderr)
         return 1
     try:
-        return subprocess.call([str(rerun_binary()), str(rrd)])
+        return subprocess.call([str(rerun_binary()), *map(str, rrds)])
     except KeyboardInterrupt:
         return 130
 
@@ -126,17 +131,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     from pixel_fans.viz.summary import format_summary, summarize
 
     try:
-        rrd = _replay(args) if args.replay else find_recording(args.run)
+        rrds = [_replay(args)] if args.replay else find_recording(args.run)
         if args.summary:
-            print(format_summary(summarize(rrd)))
+            print("\n".join(format_summary(summarize(rrd)) for rrd in rrds))
         if args.screenshot is not None:
-            shot = take_screenshot(rrd, args.screenshot, view=args.view, step=args.step,
+            shot = take_screenshot(rrds, args.screenshot, view=args.view, step=args.step,
                                    window_size=_window_size(args.size))
             where = f"view {shot.view}" if shot.view else "whole viewer"
             print(f"wrote {shot.path} ({where}, step {shot.step}, "
                   f"{len(shot.entities)} entities loaded)")
         if not args.summary and args.screenshot is None and not args.replay:
-            return _open_in_viewer(rrd)
+            return _open_in_viewer(rrds)
     except (BadInput, UnknownView) as error:
         print(f"pixel_fans.viz: {error}", file=sys.stderr)
         return 2

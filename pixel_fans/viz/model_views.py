@@ -15,13 +15,15 @@ from pixel_fans.encoders.cnn import frames_to_uint8
 from pixel_fans.envs.spec import EnvSpec
 from pixel_fans.model import FNVAE
 from pixel_fans.viz.recorder import RerunRecorder
+from pixel_fans.viz.recording_files import unused_path
 
 HAND = ("hand_x", "hand_y", "hand_z")
 
 
-def build_recorder(config: TrainConfig, spec: EnvSpec, run_dir: Path,
-                   model: FNVAE | None) -> RerunRecorder | None:
-    """The run's recorder from the Rerun flags (None with --no-rerun)."""
+def build_recorder(config: TrainConfig, spec: EnvSpec, run_dir: Path, model: FNVAE | None,
+                   recording_id: str | None = None) -> RerunRecorder | None:
+    """The run's recorder from the Rerun flags (None with --no-rerun); `recording_id` as in
+    `RerunRecorder` (a resumed run passes its first part's)."""
     if config.no_rerun:
         return None
     save_path = Path(config.rerun_save) if config.rerun_save else run_dir / "recording.rrd"
@@ -32,21 +34,8 @@ def build_recorder(config: TrainConfig, spec: EnvSpec, run_dir: Path,
         theta_r_names=spec.theta_r_names,
         latent_theta_s=model.dims.theta_s_dim if model is not None else 0,
         latent_theta_r=model.dims.theta_r_dim if model is not None else 0,
-        show_positions=spec.state_names[:3] == HAND,
+        show_positions=spec.state_names[:3] == HAND, recording_id=recording_id,
     )
-
-
-def unused_path(path: Path) -> Path:
-    """`path`, or `STEM.N.rrd` with the lowest free N where it exists (a resumed run).
-
-    Saving truncates the file and Rerun cannot append to an .rrd (concatenated files fail its
-    CRC check), so a resumed run records into a new file and the earlier one stays as it was.
-    """
-    candidate, number = path, 0
-    while candidate.exists():
-        number += 1
-        candidate = path.with_name(f"{path.stem}.{number}{path.suffix}")
-    return candidate
 
 
 @torch.no_grad()

@@ -44,6 +44,8 @@ class RerunRecorder:
     θ^r by these names. latent_theta_s/_r: sizes of
     the inferred θ^s, θ^r (for the series names). cameras: one frames row per camera in the
     blueprint. show_positions: add the 3-D goal / end-effector view (Sawyer tasks).
+    recording_id: the Rerun recording id (default a new one); files written under one id open in
+    the viewer as one recording, which is how a resumed run continues its first file.
     """
 
     def __init__(
@@ -60,6 +62,7 @@ class RerunRecorder:
         latent_theta_r: int = 0,
         cameras: Sequence[str] = ("main",),
         show_positions: bool = False,
+        recording_id: str | None = None,
     ) -> None:
         self.save_path = None if save_path is None else Path(save_path)
         self.state_names = tuple(state_names)
@@ -71,8 +74,9 @@ class RerunRecorder:
         self._closed = False
         self._episode = -1
         self._trail: list[np.ndarray] = []
+        self.recording_id = recording_id or str(uuid.uuid4())
         self._rec: rr.RecordingStream | None = rr.RecordingStream(
-            APPLICATION_ID, recording_id=uuid.uuid4()
+            APPLICATION_ID, recording_id=self.recording_id
         )
         urls = open_sinks(self._rec, save_path=self.save_path, spawn=spawn, connect=connect,
                           blueprint=self.blueprint, warn=self._warn)

@@ -21,7 +21,7 @@ import socket
 import subprocess
 import tempfile
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -77,9 +77,11 @@ def _loaded(state: ViewerState) -> bool:
 
 
 @contextlib.contextmanager
-def headless_viewer(rrd: Path, window_size: tuple[int, int] = WINDOW_SIZE,
+def headless_viewer(rrd: Path | Sequence[Path], window_size: tuple[int, int] = WINDOW_SIZE,
                     timeout: float = LOAD_TIMEOUT_S) -> Iterator[ViewerClient]:
-    """A headless viewer showing `rrd`, connected and loaded; its process group dies on exit."""
+    """A headless viewer showing `rrd` (one file, or the parts of one recording), connected and
+    loaded; its process group dies on exit."""
+    files = [rrd] if isinstance(rrd, Path) else list(rrd)
     port = free_port()
     with tempfile.TemporaryDirectory(prefix="pixel_fans_viewer_") as home:
         env = {**os.environ, "HOME": home, "XDG_CONFIG_HOME": f"{home}/.config",
@@ -87,7 +89,7 @@ def headless_viewer(rrd: Path, window_size: tuple[int, int] = WINDOW_SIZE,
                "RUST_LOG": "error"}
         command = [str(rerun_binary()), "--headless", "--bind", "127.0.0.1", "--port", str(port),
                    "--window-size", f"{window_size[0]}x{window_size[1]}",
-                   "--hide-welcome-screen", str(Path(rrd).resolve())]
+                   "--hide-welcome-screen", *(str(Path(path).resolve()) for path in files)]
         log_path = Path(home) / "viewer.log"
         with log_path.open("wb") as log:
             process = subprocess.Popen(command, env=env, stdout=log, stderr=subprocess.STDOUT,
@@ -198,10 +200,12 @@ def _stable_png(client: ViewerClient, view_id: str | None, attempts: int = 10) -
     return previous
 
 
-def take_screenshot(rrd: Path, out: Path, *, view: str | None = None, step: int | None = None,
-                    timeline: str = "step", window_size: tuple[int, int] = WINDOW_SIZE,
+def take_screenshot(rrd: Path | Sequence[Path], out: Path, *, view: str | None = None,
+                    step: int | None = None, timeline: str = "step",
+                    window_size: tuple[int, int] = WINDOW_SIZE,
                     timeout: float = LOAD_TIMEOUT_S) -> Screenshot:
-    """Render `rrd` in the headless viewer and write a PNG to `out`.
+    """Render `rrd` (one file, or the parts of one recording) in the headless viewer and write a
+    PNG to `out`.
 
     view: a view or container name of the blueprint (`blueprint.view_names()`,
     `blueprint.container_names()`); None: the whole viewer. step: where to put the time cursor
