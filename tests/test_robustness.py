@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import mujoco
 import numpy as np
 import pytest
 import torch
@@ -290,6 +291,25 @@ def test_unstable_step_of_a_task_ends_the_episode_with_the_last_finite_observati
     assert np.array_equal(obs, last)  # the last finite observation stands in
     obs, info = env.reset()
     assert info["theta"]["log10_stiffness"] == 0.0 and "sim_unstable" not in info
+
+
+@pytest.mark.parametrize("task", ["half_cheetah_wind_aep", "gym:HalfCheetah-v5"])
+def test_mujoco_flagging_instability_ends_the_episode(task: str) -> None:
+    """A force of 1e30 N makes MuJoCo flag a bad acceleration and reset the state itself (a
+    finite state, so only its warning counter tells): the episode ends as an unstable one."""
+    from pixel_fans.envs.registry import make_env
+
+    env, spec = make_env(task, seed=0)
+    obs, _ = env.reset(seed=0)
+    steady = env.step(np.zeros(spec.action_dim, np.float32))
+    assert "sim_unstable" not in steady[4] and not steady[2]
+    data = env.unwrapped.data
+    data.xfrc_applied[data.model.body("torso").id, 0] = 1e30
+    after, reward, terminated, truncated, info = env.step(np.zeros(spec.action_dim, np.float32))
+    assert info["sim_unstable"] and terminated and reward == 0.0 and not truncated
+    assert np.array_equal(after, steady[0])  # the last observation before it, not the reset pose
+    assert data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number >= 1
+    env.close()
 
 
 def test_simulator_instability_ends_the_episode_and_training_goes_on(tmp_path: Path) -> None:

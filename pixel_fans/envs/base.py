@@ -3,7 +3,8 @@
 It owns what all tasks share: the non-stationary process (episode index, global step, the true
 change factors and the RNG that draws them), truncation at the episode length, symbolic or
 stacked-pixel observations, and the gymnasium contract. A task subclass supplies the simulator
-through five hooks: `_reset_sim`, `_apply_theta`, `_step_sim`, `_state` and `_render_frame`.
+through five hooks: `_reset_sim`, `_apply_theta`, `_step_sim`, `_state` and `_render_frame`
+(and `_mujoco_data`, so MuJoCo's own instability flag ends an episode as a non-finite state does).
 
 Seeding: `reset(seed=s)` restarts the whole process at episode 0, global step 0, and derives two
 generators from `s`: `self.np_random` (simulator noise) and a separate factor RNG (random change
@@ -23,8 +24,10 @@ from collections.abc import Mapping
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 
+from pixel_fans.envs.instability import instability_count
 from pixel_fans.envs.rendering import MujocoScene
 from pixel_fans.envs.schedules import FactorSchedule, restore_rng, rng_state
 from pixel_fans.envs.spec import EnvSpec
@@ -123,6 +126,10 @@ class NonStationaryEnv(gym.Env[np.ndarray, np.ndarray], abc.ABC):
         """The MuJoCo model behind the env, for the bare-MuJoCo benchmark (None: not MuJoCo)."""
         return None
 
+    def _mujoco_data(self) -> mujoco.MjData | None:
+        """The MuJoCo data the env steps, whose warnings flag instability (None: not MuJoCo)."""
+        return None
+
     def _task_info(self) -> dict[str, Any]:
         """Extra info after reset (e.g. `goal`); default none."""
         return {}
@@ -163,15 +170,18 @@ class NonStationaryEnv(gym.Env[np.ndarray, np.ndarray], abc.ABC):
         action = np.clip(action, self.action_space.low, self.action_space.high)
         if self.episode_step > 0 and self._update_theta():
             self._apply_theta(self.theta)
+        flagged = instability_count(self._mujoco_data())
         reward, info = self._step_sim(action)
         self.global_step += 1
         self.episode_step += 1
         state = self._state()
         terminated = self._terminated()
-        unstable = not np.all(np.isfinite(state)) or not np.isfinite(reward)
+        unstable = (not np.all(np.isfinite(state)) or not np.isfinite(reward)
+                    or instability_count(self._mujoco_data()) > flagged)
         if unstable:
             # A simulator instability ends the episode; the trainer logs it and goes on. The
-            # last finite observation stands in, so nothing non-finite reaches replay or a loss.
+            # last finite observation stands in, so nothing non-finite (nor MuJoCo's reset
+            # state) reaches replay or a loss.
             terminated, reward = True, 0.0
             info["sim_unstable"] = True
         truncated = self.episode_step >= self.episode_length

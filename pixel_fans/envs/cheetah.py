@@ -174,6 +174,9 @@ class HalfCheetahTask(NonStationaryEnv):
     def mujoco_scene(self) -> MujocoScene:
         return MujocoScene(self.model, FRAME_SKIP, self._camera_name)
 
+    def _mujoco_data(self) -> mujoco.MjData:
+        return self.data
+
     def close(self) -> None:
         for camera in self._cameras.values():
             camera.close()

@@ -10,8 +10,10 @@ from __future__ import annotations
 from typing import Any
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 
+from pixel_fans.envs.instability import instability_count
 from pixel_fans.envs.spec import EnvSpec
 
 DEFAULT_EPISODE_LENGTH = 1000
@@ -41,14 +43,19 @@ class GymTask(gym.Wrapper[np.ndarray, np.ndarray, np.ndarray, np.ndarray]):
         return self._last_obs, self._info(info)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, Any, bool, bool, dict[str, Any]]:
-        """As `NonStationaryEnv.step`: a non-finite observation or reward (a simulator that blew
-        up) ends the episode with reward 0, the last finite observation and
-        `info["sim_unstable"]`, so the trainer logs it and nothing non-finite reaches replay."""
+        """As `NonStationaryEnv.step`: a non-finite observation or reward, or MuJoCo's own
+        instability flag for a MuJoCo env (a simulator that blew up) ends the episode with reward
+        0, the last finite observation and `info["sim_unstable"]`, so the trainer logs it and
+        neither non-finite values nor MuJoCo's reset state reach replay."""
+        data = getattr(self.env.unwrapped, "data", None)
+        data = data if isinstance(data, mujoco.MjData) else None
+        flagged = instability_count(data)
         obs, reward, terminated, truncated, info = self.env.step(action)
         self.global_step += 1
         obs = np.asarray(obs, np.float32)
         reward = float(reward)
-        if not (np.all(np.isfinite(obs)) and np.isfinite(reward)):
+        if not (np.all(np.isfinite(obs)) and np.isfinite(reward)) or \
+                instability_count(data) > flagged:
             obs, reward, terminated, info = self._last_obs, 0.0, True, {**info,
                                                                        "sim_unstable": True}
         self._last_obs = obs

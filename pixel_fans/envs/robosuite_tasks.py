@@ -194,6 +194,9 @@ class RobosuiteLiftTask(NonStationaryEnv):
         substeps = round(self._rs.control_timestep / self._rs.model_timestep)
         return MujocoScene(self.mj_model, substeps, self.camera)
 
+    def _mujoco_data(self) -> mujoco.MjData:
+        return self.mj_data
+
     def close(self) -> None:
         """Free this env's camera and robosuite simulation (idempotent; other envs untouched)."""
         if self._closed:

@@ -210,6 +210,9 @@ class _SawyerTask(NonStationaryEnv):
     def mujoco_scene(self) -> MujocoScene:
         return MujocoScene(self._mw.model, self._mw.frame_skip, self._camera_name)
 
+    def _mujoco_data(self) -> mujoco.MjData:
+        return self._mw.data
+
     def close(self) -> None:
         """Free this env's camera and Meta-World env only (idempotent)."""
         if self._camera is not None:
