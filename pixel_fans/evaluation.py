@@ -4,6 +4,11 @@ A pixel_fans task's evaluation env first takes the training env's process state 
 global step, factor RNG), so evaluation faces the change factors the agent is about to face; the
 training env is not disturbed. A `gym:` env is reset with a seed derived from the evaluation's
 number, so evaluations repeat exactly across runs and resumes.
+
+With a model, evaluation also says whether the inferred θ carries the true factors:
+`eval/theta_corr/<factor>` is the largest |Pearson r| between any inferred θ dimension (θ^s and
+θ^r) and that true factor over the evaluation's steps (the latent θ is identified only up to an
+invertible map, so a sign or scale says nothing; a factor that did not vary is left out).
 """
 
 from __future__ import annotations
@@ -46,6 +51,7 @@ def evaluate(env: gym.Env, train_env: gym.Env, spec: EnvSpec, perception: Percep
         base.load_state_dict(train_env.unwrapped.state_dict())  # type: ignore[attr-defined]
     perception.reset()
     returns, successes, frames = [], [], []
+    inferred, truths = [], []
     assert isinstance(env.action_space, gym.spaces.Box)
     for episode in range(episodes):
         if isinstance(base, NonStationaryEnv):
@@ -55,7 +61,11 @@ def evaluate(env: gym.Env, train_env: gym.Env, spec: EnvSpec, perception: Percep
         percept = perception.observe(obs, np.zeros(spec.action_dim), 0.0, True, True)
         total, success, done = 0.0, False, False
         while not done:
-            action = policy(percept, theta_vector(spec, info))
+            truth = theta_vector(spec, info)
+            if percept.theta_s is not None and percept.theta_r is not None:
+                inferred.append(np.concatenate([percept.theta_s, percept.theta_r]))
+                truths.append(truth)
+            action = policy(percept, truth)
             obs, reward, terminated, truncated, info = env.step(to_env_action(action,
                                                                               env.action_space))
             if video_path is not None and episode == 0:
@@ -74,4 +84,21 @@ def evaluate(env: gym.Env, train_env: gym.Env, spec: EnvSpec, perception: Percep
     metrics = {"eval/return": float(np.mean(returns)), "eval/return_std": float(np.std(returns))}
     if "success" in info:
         metrics["eval/success"] = float(np.mean(successes))
+    if inferred:
+        metrics.update(theta_correlations(spec, np.stack(inferred), np.stack(truths)))
     return metrics
+
+
+def theta_correlations(spec: EnvSpec, inferred: np.ndarray, truths: np.ndarray
+                       ) -> dict[str, float]:
+    """`eval/theta_corr/<factor>` (see the module docstring): inferred `(N, p + q)`, truths
+    `(N, n)` in the spec's factor order."""
+    varying = inferred[:, inferred.std(axis=0) > 0]
+    result = {}
+    for index, name in enumerate(spec.theta_names):
+        truth = truths[:, index]
+        if truth.std() == 0 or varying.shape[1] == 0:
+            continue
+        r = np.corrcoef(np.column_stack([truth, varying]), rowvar=False)[0, 1:]
+        result[f"eval/theta_corr/{name}"] = float(np.max(np.abs(r)))
+    return result

@@ -43,8 +43,11 @@ def test_pixel_sawyer_peg_writes_everything(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("method", ["fans", "sac", "oracle"])
 def test_each_method_trains_on_a_symbolic_task(tmp_path: Path, method: str) -> None:
-    summary = run(debug_config(tmp_path, task=SYMBOLIC, pixels=False, method=method))
+    summary = run(debug_config(tmp_path, task=SYMBOLIC, pixels=False, method=method,
+                               eval_episodes=2))  # two winds: θ's correlation is defined
     assert summary["eval/return"] < 0  # velocity tracking: always negative
+    assert ("eval/theta_corr/wind" in summary) == (method == "fans")
+    assert 0.0 <= summary.get("eval/theta_corr/wind", 0.0) <= 1.0
     keys = {key for row in metrics(tmp_path / "run") for key in row}
     assert ("loss/rec_dyn" in keys) == (method == "fans")
     assert (tmp_path / "run" / "graph.json").exists() == (method == "fans")

@@ -2,7 +2,8 @@
 
 Trains every method for every seed (each run a `python -m pixel_fans.train` process, `--workers`
 at a time, one torch thread each) and prints the mean and standard deviation over seeds of the
-final evaluation return, and the score normalised between SAC (0) and the Oracle (1). Each run
+final evaluation return, and (when both run) the score normalised between SAC (0) and the
+Oracle (1). `--methods fans` with flags after `--` measures a FANS-RL variant alone. Each run
 keeps its run dir (metrics, checkpoints, graph) under --out; running the script again resumes a
 run dir that holds a checkpoint and reads a finished one.
 """
@@ -91,27 +92,31 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=15_000, help="policy steps per run")
     parser.add_argument("--preset", default="cpu", help="preset of every run")
     parser.add_argument("--eval-episodes", type=int, default=10, help="final evaluation size")
+    parser.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS),
+                        help="methods to train (default all three)")
     parser.add_argument("--workers", type=int, default=2, help="runs at a time")
     parser.add_argument("--out", default="runs/learning", help="folder of the run dirs")
     parser.add_argument("extra", nargs="*", help="more flags for every run (after --)")
     args = parser.parse_args()
 
+    methods = [method for method in METHODS if method in args.methods]
     # FANS-RL runs first: they take about twice as long, so starting them early ends sooner
-    jobs = [(method, seed) for method in METHODS for seed in range(args.seeds)]
+    jobs = [(method, seed) for method in methods for seed in range(args.seeds)]
     results, timing = run_jobs(jobs, lambda job: train(job, args), args.workers, args.out)
-    means = {m: statistics.mean(results[(m, s)] for s in range(args.seeds)) for m in METHODS}
+    means = {m: statistics.mean(results[(m, s)] for s in range(args.seeds)) for m in methods}
     print(f"{args.task}, {args.seeds} seeds × {args.steps} policy steps (preset {args.preset}), "
           f"{timing}")
     print(f"{'method':8} {'final return':>14} {'± std':>8} {'normalised':>11}  per seed")
-    span = means["oracle"] - means["sac"]
-    for method in METHODS:
+    span = means["oracle"] - means["sac"] if {"sac", "oracle"} <= set(means) else 0.0
+    for method in methods:
         values = [results[(method, s)] for s in range(args.seeds)]
         spread = statistics.stdev(values) if len(values) > 1 else 0.0
         normalised = (means[method] - means["sac"]) / span if span else float("nan")
         shown = " ".join(f"{v:.1f}" for v in values)
         print(f"{method:8} {means[method]:14.1f} {spread:8.1f} {normalised:11.2f}  {shown}")
     summary = {"task": args.task, "steps": args.steps, "seeds": args.seeds,
-               "preset": args.preset, "results": {f"{m}-{s}": v for (m, s), v in results.items()}}
+               "preset": args.preset, "extra": args.extra,
+               "results": {f"{m}-{s}": v for (m, s), v in results.items()}}
     (Path(args.out) / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
 
 

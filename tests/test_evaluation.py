@@ -1,0 +1,23 @@
+"""`eval/theta_corr/<factor>`: whether the inferred θ carries a true change factor."""
+
+import numpy as np
+
+from pixel_fans.envs.registry import make_env
+from pixel_fans.evaluation import theta_correlations
+
+
+def test_theta_correlation_takes_the_best_inferred_dimension_whatever_its_sign() -> None:
+    env, spec = make_env("half_cheetah_wind_speed_aep", seed=0)  # θ^s wind, θ^r target_speed
+    env.close()
+    rng = np.random.default_rng(0)
+    wind, speed = rng.uniform(0, 20, 400), np.full(400, 1.5)
+    noise = rng.standard_normal(400)
+    inferred = np.column_stack([noise, 1.0 - 0.3 * wind, np.zeros(400)])  # 2nd dim: wind, flipped
+    result = theta_correlations(spec, inferred, np.column_stack([wind, speed]))
+    assert set(result) == {"eval/theta_corr/wind"}  # the speed did not vary: left out
+    assert np.isclose(result["eval/theta_corr/wind"], 1.0)
+
+    unrelated = theta_correlations(spec, np.column_stack([noise, np.zeros(400)]),
+                                   np.column_stack([wind, speed]))
+    assert unrelated["eval/theta_corr/wind"] < 0.2
+    assert theta_correlations(spec, np.zeros((400, 2)), np.column_stack([wind, speed])) == {}
