@@ -300,7 +300,7 @@ def test_mujoco_flagging_instability_ends_the_episode(task: str) -> None:
     from pixel_fans.envs.registry import make_env
 
     env, spec = make_env(task, seed=0)
-    obs, _ = env.reset(seed=0)
+    env.reset(seed=0)
     steady = env.step(np.zeros(spec.action_dim, np.float32))
     assert "sim_unstable" not in steady[4] and not steady[2]
     data = env.unwrapped.data

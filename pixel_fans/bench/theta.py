@@ -1,0 +1,100 @@
+"""`python -m pixel_fans.bench.theta`: does FANS-RL's inferred θ carry the true change factors?
+
+Runs a training run's model initialisation (Alg. A2 lines 3-6: random episodes, the FN-VAE fitted
+on them, the graph fixed) on a symbolic task, exactly as `python -m pixel_fans.train` does it with
+the same preset and flags, then reads the θ the fitted model infers for every initialisation step
+(what goes into replay, and what the policy would read) and prints, per true factor, the largest
+|Pearson r| of an inferred θ dimension with it (`eval/theta_corr`'s measure): over all steps, over
+episode means, and at given steps within the episode. Step 0 is the change point of an
+across-episode factor, where θ comes from the CF dynamics prior p(θ_m | θ_{m-1}) alone; later
+steps add that episode's evidence.
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from pixel_fans.config import TrainConfig, preset_defaults
+from pixel_fans.evaluation import theta_correlations
+from pixel_fans.trainer import Trainer
+
+STEPS_IN_EPISODE = (0, 1, 5, 10, 25, 49)
+
+
+def fitted_theta(config: TrainConfig) -> tuple[dict[str, np.ndarray], Trainer, float]:
+    """Model initialisation of `config`; the replay's θ^s, θ^r, true θ and step-in-episode arrays,
+    the trainer, and the seconds it took."""
+    trainer = Trainer(config, Path(config.run_dir or "."), torch.device("cpu"))
+    try:
+        start = time.perf_counter()
+        trainer.initialise()
+        seconds = time.perf_counter() - start
+        arrays = {key: value.numpy() for key, value in
+                  trainer.replay.state_dict()["arrays"].items()
+                  if key in ("theta_s", "theta_r", "theta_true", "step")}
+    finally:
+        trainer.close()
+    return arrays, trainer, seconds
+
+
+def report(config: TrainConfig, steps: tuple[int, ...]) -> dict[str, dict[str, float]]:
+    """Per true factor: `all`, `episodes` and `step <k>` correlations (see the module docstring)."""
+    arrays, trainer, seconds = fitted_theta(config)
+    spec, model = trainer.spec, trainer.model
+    assert model is not None  # method fans
+    inferred = np.concatenate([arrays["theta_s"], arrays["theta_r"]], axis=1)
+    truths, position = arrays["theta_true"], arrays["step"]
+    episode = np.cumsum(position == 0) - 1
+    means = [np.stack([values[episode == e].mean(0) for e in range(episode.max() + 1)])
+             for values in (inferred, truths)]
+    parts = {"all": theta_correlations(spec, inferred, truths),
+             "episodes": theta_correlations(spec, *means)}
+    for k in steps:
+        parts[f"step {k}"] = theta_correlations(spec, inferred[position == k],
+                                                truths[position == k])
+    print(f"{config.task}: {config.init_episodes} random episodes, {config.init_updates} model "
+          f"updates on sequences of {config.sequence_length} (batch {config.model_batch}), seed "
+          f"{config.seed}: {seconds:.0f} s; θ^min {model.graph().to_json()['theta_min']}")
+    table: dict[str, dict[str, float]] = {}
+    for name in spec.theta_names:
+        key = f"eval/theta_corr/{name}"
+        table[name] = {part: values[key] for part, values in parts.items() if key in values}
+        shown = "  ".join(f"{part} {value:.2f}" for part, value in table[name].items())
+        print(f"  |r| {name}: {shown}")
+    return table
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(prog="python -m pixel_fans.bench.theta", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--task", default="half_cheetah_wind_aep", help="symbolic task")
+    parser.add_argument("--preset", default="cpu", choices=("debug", "cpu", "paper"),
+                        help="the training preset whose initialisation is measured")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the run")
+    parser.add_argument("--init-episodes", type=int, help="random episodes (default: preset's)")
+    parser.add_argument("--init-updates", type=int, help="model updates (default: preset's)")
+    parser.add_argument("--sequence-length", type=int,
+                        help="length of the model's training sequences (default: preset's)")
+    parser.add_argument("--model-batch", type=int, help="sequences per batch (default: preset's)")
+    parser.add_argument("--steps", type=int, nargs="+", default=list(STEPS_IN_EPISODE),
+                        help="steps within the episode to report")
+    args = parser.parse_args()
+    values = preset_defaults(args.preset)
+    for name in ("init_episodes", "init_updates", "sequence_length", "model_batch"):
+        if getattr(args, name) is not None:
+            values[name] = getattr(args, name)
+    torch.set_num_threads(1)
+    with tempfile.TemporaryDirectory(prefix="pixel_fans_theta_") as folder:
+        values.update(task=args.task, pixels=False, method="fans", seed=args.seed,
+                      no_rerun=True, run_dir=folder)
+        report(TrainConfig(**values), tuple(args.steps))
+
+
+if __name__ == "__main__":
+    main()
