@@ -30,7 +30,7 @@ from rerun.chunk import RrdReader
 from pixel_fans.checkpoint import FORMAT_VERSION, checkpoint_paths, load_checkpoint, load_latest
 from pixel_fans.config import preset_defaults
 from pixel_fans.train import main
-from pixel_fans.viz.__main__ import find_recording
+from pixel_fans.viz.__main__ import find_recordings
 from pixel_fans.viz.screenshot import headless_viewer
 from pixel_fans.viz.summary import RecordingSummary, summarize
 
@@ -207,7 +207,7 @@ def test_signal_checkpoints_flushes_the_recording_and_resume_finishes(
     first_steps, resumed_steps = _step_range(first), _step_range(resumed)
     assert first_steps[1] <= resumed_steps[0] < resumed_steps[1]
 
-    with headless_viewer(find_recording(run.run_dir)) as client:  # both parts, as the CLI opens
+    with headless_viewer(find_recordings(run.run_dir)) as client:  # both parts, as the CLI opens
         recordings = [r for r in client.get_state().recordings
                       if r.store_id.startswith("Recording")]
         assert len(recordings) == 1

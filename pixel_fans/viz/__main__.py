@@ -59,7 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def find_recording(run: Path) -> list[Path]:
+def find_recordings(run: Path) -> list[Path]:
     """`[run]` when it is a .rrd file, else the parts of `run/recording.rrd`; BadInput when
     missing."""
     if run.is_file():
@@ -131,7 +131,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from pixel_fans.viz.summary import format_summary, summarize
 
     try:
-        rrds = [_replay(args)] if args.replay else find_recording(args.run)
+        rrds = [_replay(args)] if args.replay else find_recordings(args.run)
         if args.summary:
             print("\n".join(format_summary(summarize(rrd)) for rrd in rrds))
         if args.screenshot is not None:
