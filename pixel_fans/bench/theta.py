@@ -22,6 +22,7 @@ import torch
 
 from pixel_fans.config import TrainConfig, preset_defaults
 from pixel_fans.evaluation import theta_correlations
+from pixel_fans.seeding import seed_everything
 from pixel_fans.trainer import Trainer
 
 STEPS_IN_EPISODE = (0, 1, 5, 10, 25, 49)
@@ -30,6 +31,7 @@ STEPS_IN_EPISODE = (0, 1, 5, 10, 25, 49)
 def fitted_theta(config: TrainConfig) -> tuple[dict[str, np.ndarray], Trainer, float]:
     """Model initialisation of `config`; the replay's θ^s, θ^r, true θ and step-in-episode arrays,
     the trainer, and the seconds it took."""
+    seed_everything(config.seed)  # as `run` does: the networks' initial weights
     trainer = Trainer(config, Path(config.run_dir or "."), torch.device("cpu"))
     try:
         start = time.perf_counter()
