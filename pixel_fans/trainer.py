@@ -96,8 +96,6 @@ class Trainer:
         self.last_eval: dict[str, float] = {}
         self.last_eval_step = -1
         self.logger: RunLogger | None = None
-        self.recording_id: str | None = None
-        """The Rerun recording id, kept in checkpoints so a resumed run's file continues it."""
 
     # --- the two phases --------------------------------------------------------------------
 
@@ -371,6 +369,7 @@ class Trainer:
     def payload(self, mid_episode: bool) -> dict[str, Any]:
         assert self.sac is not None and self.inputs is not None
         env = self.env.unwrapped
+        recorder = self.logger.recorder if self.logger is not None else None
         return {
             "config": self.config.to_json(),
             "step": self.step, "policy_steps": self.policy_steps, "episodes": self.episodes,
@@ -382,7 +381,9 @@ class Trainer:
             "env": env.state_dict() if isinstance(env, NonStationaryEnv) else None,
             "rng": rng_state(self.rng), "torch_rng": torch.get_rng_state(),
             "latest": dict(self.latest), "last_eval": dict(self.last_eval),
-            "last_eval_step": self.last_eval_step, "recording_id": self.recording_id,
+            "last_eval_step": self.last_eval_step,
+            # so that a resumed run's recording file continues this one (viz/recording_files.py)
+            "recording_id": recorder.recording_id if recorder is not None else None,
         }
 
     def save(self, mid_episode: bool) -> Path:
@@ -447,7 +448,6 @@ def run(config: TrainConfig, *, stop_after: int | None = None) -> dict[str, floa
             save_config(config, run_dir)
         recorder = build_recorder(config, trainer.spec, run_dir, trainer.model,
                                   recording_id=state.get("recording_id") if state else None)
-        trainer.recording_id = recorder.recording_id if recorder is not None else None
         trainer.logger = RunLogger(run_dir, config.total_steps, recorder)
         print(f"pixel_fans: {config.task} ({'pixels' if trainer.spec.pixels else 'symbolic'}), "
               f"method {config.method}, preset {config.preset}, device {device}, "
