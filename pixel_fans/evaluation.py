@@ -93,11 +93,13 @@ def theta_correlations(spec: EnvSpec, inferred: np.ndarray, truths: np.ndarray
                        ) -> dict[str, float]:
     """`eval/theta_corr/<factor>` (see the module docstring): inferred `(N, p + q)`, truths
     `(N, n)` in the spec's factor order."""
-    varying = inferred[:, inferred.std(axis=0) > 0]
+    # max - min, not std: a float32 std of a constant column can come out as 1e-7
+    inferred, truths = np.asarray(inferred, np.float64), np.asarray(truths, np.float64)
+    varying = inferred[:, np.ptp(inferred, axis=0) > 0]
     result = {}
     for index, name in enumerate(spec.theta_names):
         truth = truths[:, index]
-        if truth.std() == 0 or varying.shape[1] == 0:
+        if np.ptp(truth) == 0 or varying.shape[1] == 0:
             continue
         r = np.corrcoef(np.column_stack([truth, varying]), rowvar=False)[0, 1:]
         result[f"eval/theta_corr/{name}"] = float(np.max(np.abs(r)))

@@ -21,3 +21,11 @@ def test_theta_correlation_takes_the_best_inferred_dimension_whatever_its_sign()
                                    np.column_stack([wind, speed]))
     assert unrelated["eval/theta_corr/wind"] < 0.2
     assert theta_correlations(spec, np.zeros((400, 2)), np.column_stack([wind, speed])) == {}
+
+
+def test_a_constant_float32_factor_counts_as_constant() -> None:
+    env, spec = make_env("half_cheetah_wind_aep", seed=0)
+    env.close()
+    wind = np.full((100, 1), 17.071, np.float32)  # its float32 std is 1.9e-6, not 0
+    inferred = np.random.default_rng(0).standard_normal((100, 2)).astype(np.float32)
+    assert theta_correlations(spec, inferred, wind) == {}
