@@ -99,6 +99,20 @@ def test_wind_moves_the_cheetah() -> None:
     assert windy < calm - 0.3  # pushed back by the head wind
 
 
+def test_held_factor_overrides_the_schedule_through_change_points() -> None:
+    env, _ = make_env("half_cheetah_wind_wep", seed=0)  # changes every 10 steps
+    env.unwrapped.hold_factors({"wind": 7.0})
+    torso = env.unwrapped.model.body("torso").id
+    for t, info in _factor_times(env, episodes=2, steps=25):
+        assert info["theta"]["wind"] == 7.0, t
+        assert env.unwrapped.data.xfrc_applied[torso, 0] == -7.0
+    env.unwrapped.hold_factors({})  # released: the schedule again from the next reset
+    _, info = env.reset()
+    assert info["theta"]["wind"] == pytest.approx(sch.wind_within(info["global_step"]))
+    with pytest.raises(ValueError, match=r"no change factor gravity.*are wind"):
+        env.unwrapped.hold_factors({"gravity": 1.0})
+
+
 def test_disabled_joint_gets_zero_actuation() -> None:
     env, _ = make_env("half_cheetah_joint_aep", seed=2)
     seen = set()

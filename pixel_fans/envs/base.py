@@ -12,6 +12,10 @@ factors), so a seed reproduces the factor sequence whatever the simulator draws.
 `reset()` advances to the next episode. `state_dict()` / `load_state_dict()` save and restore the
 process for checkpoints; a restored env continues with the next episode at its next `reset()`.
 
+For analysis, `hold_factors({"wind": 20.0})` pins factors at values of one's choosing: they
+override the schedule from the next `reset()` on, through every change point, until
+`hold_factors({})`. Held values are not part of `state_dict()`: training never holds a factor.
+
 Pixel observations are uint8 `(k, H, W, 3)`: the last k frames, newest last; at reset the first
 frame fills the stack.
 """
@@ -91,6 +95,7 @@ class NonStationaryEnv(gym.Env[np.ndarray, np.ndarray], abc.ABC):
         self.global_step = 0
         self.episode_step = 0
         self.theta: dict[str, float] = {}
+        self._held: dict[str, float] = {}
         self._factor_rng: np.random.Generator | None = None
         self._frames: collections.deque[np.ndarray] = collections.deque(maxlen=self.frame_stack)
         self._last_obs: np.ndarray = np.zeros(self.observation_space.shape or (),
@@ -136,6 +141,15 @@ class NonStationaryEnv(gym.Env[np.ndarray, np.ndarray], abc.ABC):
 
     # --- gymnasium API -------------------------------------------------------------------------
 
+    def hold_factors(self, values: Mapping[str, float]) -> None:
+        """Pin these true factors from the next `reset()` on (see the module docstring)."""
+        names = self.theta_s_names + self.theta_r_names
+        unknown = sorted(set(values) - set(names))
+        if unknown:
+            raise ValueError(f"no change factor {', '.join(unknown)} in this task; its factors "
+                             f"are {', '.join(names) or 'none'}")
+        self._held = {name: float(value) for name, value in values.items()}
+
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
@@ -153,6 +167,7 @@ class NonStationaryEnv(gym.Env[np.ndarray, np.ndarray], abc.ABC):
         self.theta = {}
         for schedule in self.schedules:
             self.theta.update(schedule(self.episode, self.global_step, self._factor_rng))
+        self.theta.update(self._held)
         self._reset_sim(self.np_random)
         self._apply_theta(self.theta)
         info = self._task_info()
@@ -202,6 +217,7 @@ class NonStationaryEnv(gym.Env[np.ndarray, np.ndarray], abc.ABC):
             if schedule.changes_at(self.global_step, episode_start=False):
                 self.theta.update(schedule(self.episode, self.global_step, self._factor_rng))
                 changed = True
+        self.theta.update(self._held)
         return changed
 
     def state_dict(self) -> dict[str, Any]:

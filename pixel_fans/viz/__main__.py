@@ -103,13 +103,14 @@ def _replay(args: argparse.Namespace) -> Path:
     """Run `--replay`; the recording it wrote. Bad run directories become BadInput."""
     from pixel_fans.checkpoint import NoCheckpoint
     from pixel_fans.run_setup import UsageError
-    from pixel_fans.viz.replay import DEFAULT_EPISODES, ReplayError, replay
+    from pixel_fans.trained_run import RunDirError
+    from pixel_fans.viz.replay import DEFAULT_EPISODES, replay
 
     if not args.run.is_dir():
         raise BadInput(f"--replay wants a run directory, {args.run} is none")
     try:
         result = replay(args.run, episodes=args.episodes or DEFAULT_EPISODES, out=args.out)
-    except (ReplayError, NoCheckpoint, UsageError) as error:
+    except (RunDirError, NoCheckpoint, UsageError) as error:  # ReplayError is a RunDirError
         raise BadInput(str(error)) from error
     shown = ", ".join(f"{value:.3g}" for value in result.returns)
     success = "" if result.successes is None else f", success {sum(result.successes)}/" \

@@ -1,11 +1,9 @@
 """`python -m pixel_fans.viz --replay RUN_DIR`: roll a trained checkpoint out and record it.
 
-The run is rebuilt the way training builds it, by the trainer's own pieces: the resolved config
-(RUN_DIR/config.json), a `Trainer` for the env, model, SAC and policy inputs, and
-`Trainer.restore` with the newest readable checkpoint. The rollout then uses the trainer's
-evaluation env and perception, which `restore` leaves untouched: a fresh env (seeded for
-evaluation, its change schedule from episode 0) and a fresh FN-VAE carry, so a replay of one
-checkpoint repeats exactly. The deterministic policy acts, as in evaluation.
+The run is rebuilt by `pixel_fans.trained_run.restore_trainer`, and the rollout uses the
+trainer's evaluation env and perception, which `restore` leaves untouched: a fresh env and a fresh
+FN-VAE carry, so a replay of one checkpoint repeats exactly. The deterministic policy acts, as in
+evaluation.
 
 Every `every`-th step is recorded with `log_step_views`, as training records it: the observed
 frame, the reconstruction of it, the one-step prediction of the next frame given the action the
@@ -23,15 +21,12 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
-import torch
 
 from pixel_fans.acting import change_point
-from pixel_fans.checkpoint import load_latest
-from pixel_fans.config import TrainConfig
 from pixel_fans.envs.base import NonStationaryEnv
 from pixel_fans.evaluation import theta_vector, to_env_action
-from pixel_fans.run_setup import resolve_device
 from pixel_fans.seeding import derive_seed
+from pixel_fans.trained_run import RunDirError, restore_trainer
 from pixel_fans.trainer import Trainer
 from pixel_fans.viz.model_views import build_recorder, log_step_views
 from pixel_fans.viz.recorder import RerunRecorder
@@ -40,8 +35,8 @@ REPLAY_NAME = "replay.rrd"
 DEFAULT_EPISODES = 3
 
 
-class ReplayError(ValueError):
-    """The run directory cannot be replayed (the message says why)."""
+class ReplayError(RunDirError):
+    """The replay's arguments are wrong, or its run cannot be rebuilt (the message says why)."""
 
 
 @dataclass(frozen=True)
@@ -59,14 +54,6 @@ class ReplayResult:
     """Per episode; None for tasks that report no success."""
 
 
-def load_config(run_dir: Path) -> TrainConfig:
-    """The run's resolved config; ReplayError when RUN_DIR holds none."""
-    path = run_dir / "config.json"
-    if not path.is_file():
-        raise ReplayError(f"{run_dir} holds no config.json: not a pixel_fans run directory")
-    return TrainConfig.from_json(path.read_text())
-
-
 def replay(run_dir: Path, episodes: int = DEFAULT_EPISODES, out: Path | None = None,
            every: int = 1, device: str = "auto") -> ReplayResult:
     """Roll the newest checkpoint of `run_dir` out for `episodes` episodes into `out`.
@@ -74,27 +61,17 @@ def replay(run_dir: Path, episodes: int = DEFAULT_EPISODES, out: Path | None = N
     out: the .rrd to write (default RUN_DIR/replay.rrd); where it exists, `build_recorder` picks
     the next free `STEM.N.rrd` (an earlier recording is never truncated) and the result's `path`
     says which. Raises ReplayError for bad arguments, a directory without config.json or a
-    checkpoint this version's model cannot load; `NoCheckpoint` without checkpoints.
+    checkpoint this version's model cannot load (a RunDirError, as `restore_trainer` raises it);
+    `NoCheckpoint` without checkpoints.
     """
     if episodes < 1 or every < 1:
         raise ReplayError(f"episodes and every must be >= 1, got {episodes} and {every}")
-    run_dir = Path(run_dir)
-    config = load_config(run_dir)
-    state, checkpoint = load_latest(run_dir)
-    if config.threads > 0:
-        torch.set_num_threads(config.threads)
-    out = Path(out) if out is not None else run_dir / REPLAY_NAME
+    out = Path(out) if out is not None else Path(run_dir) / REPLAY_NAME
     if out.suffix != ".rrd":
         raise ReplayError(f"--out {out}: the recording must be a .rrd file")
-    trainer = Trainer(config, run_dir, resolve_device(device))
+    trainer, checkpoint = restore_trainer(Path(run_dir), device)
+    config = trainer.config
     try:
-        try:
-            trainer.restore(state)
-        except (RuntimeError, KeyError) as error:  # torch's load_state_dict: keys or shapes
-            reason = " ".join(str(error).split())[:240] or repr(error)
-            raise ReplayError(f"{checkpoint} does not fit the model this version builds from "
-                              f"{run_dir / 'config.json'} ({reason}); replay it with the "
-                              "version that trained it") from error
         sinks = dataclasses.replace(config, no_rerun=False, rerun_save=str(out),
                                     rerun_spawn=False, rerun_connect=None)
         recorder = build_recorder(sinks, trainer.spec, run_dir, trainer.model)

@@ -1,0 +1,167 @@
+"""`python -m pixel_fans.bench.factor_response`: trained policies with one change factor held.
+
+For each run (a run directory, or every run directory in a folder such as the `--out` of
+`pixel_fans.bench.learning`), the deterministic policy of the newest checkpoint plays `--episodes`
+episodes with the true factor `--factor` held at each of `--values`
+(`NonStationaryEnv.hold_factors`). The script prints the mean return per value and, with
+`--info KEY`, the mean of `info[KEY]` over each episode's steps from `--from-step` on; on
+Half-Cheetah `--info x_velocity` says whether a policy still runs at the target speed against a
+given wind. Then the mean per method over the runs.
+
+What each method gets of the held factor: the Oracle reads it as its θ input; FANS-RL infers θ
+from what it observes, its FN-VAE carry kept across the episodes at one value (as it is across
+training episodes); SAC has the state alone. A policy that adapts holds its return across the
+values; one that misreads θ shows it as a speed off the target on either side.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+from collections import defaultdict
+from dataclasses import dataclass
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+
+from pixel_fans.acting import change_point
+from pixel_fans.checkpoint import NoCheckpoint
+from pixel_fans.envs.base import NonStationaryEnv
+from pixel_fans.evaluation import theta_vector, to_env_action
+from pixel_fans.trained_run import RunDirError, restore_trainer
+from pixel_fans.trainer import Trainer
+
+
+@dataclass(frozen=True)
+class Response:
+    """One run's results, per held value."""
+
+    run: str
+    method: str
+    returns: dict[float, float]
+    """Mean episode return."""
+    info: dict[float, float]
+    """Mean of `info[KEY]` from the chosen step on (empty without an info key)."""
+
+
+def run_dirs(paths: list[Path]) -> list[Path]:
+    """Each path that is a run directory, or the run directories directly inside it."""
+    found: list[Path] = []
+    for path in paths:
+        if (path / "config.json").is_file():
+            found.append(path)
+            continue
+        inside = sorted(p for p in path.glob("*") if (p / "config.json").is_file())
+        if not inside:
+            raise RunDirError(f"{path} is no run directory and holds none")
+        found += inside
+    return found
+
+
+def factor_response(run_dir: Path, factor: str, values: list[float], episodes: int,
+                    info_key: str | None = None, from_step: int = 0) -> Response:
+    """The newest checkpoint of `run_dir` with `factor` held at each of `values`."""
+    trainer, _ = restore_trainer(run_dir, device="cpu")
+    try:
+        env = trainer.eval_env.unwrapped
+        if not isinstance(env, NonStationaryEnv):
+            raise RunDirError(f"{run_dir} trained on {trainer.config.task}, which has no change "
+                              "factors to hold")
+        if factor not in trainer.spec.theta_names:
+            raise RunDirError(f"{run_dir}: {trainer.config.task} has no factor {factor!r}; its "
+                              f"factors are {', '.join(trainer.spec.theta_names)}")
+        returns: dict[float, float] = {}
+        info_means: dict[float, float] = {}
+        for value in values:
+            env.hold_factors({factor: value})
+            trainer.eval_perception.reset()
+            totals, readings = zip(*(_episode(trainer, info_key, from_step)
+                                     for _ in range(episodes)), strict=True)
+            returns[value] = float(np.mean(totals))
+            if info_key is not None:
+                info_means[value] = float(np.mean(readings))
+        return Response(run_dir.name, trainer.config.method, returns, info_means)
+    finally:
+        trainer.close()
+
+
+def _episode(trainer: Trainer, info_key: str | None, from_step: int) -> tuple[float, float]:
+    """One evaluation episode: its return and the mean of `info[info_key]` from `from_step`."""
+    env, spec, perception = trainer.eval_env, trainer.spec, trainer.eval_perception
+    assert isinstance(env.action_space, gym.spaces.Box)
+    obs, info = env.reset()
+    percept = perception.observe(obs, np.zeros(spec.action_dim), 0.0, True, True)
+    total, readings, done = 0.0, [], False
+    while not done:
+        action = trainer.policy_action(percept, theta_vector(spec, info))
+        obs, reward, terminated, truncated, info = env.step(to_env_action(action,
+                                                                          env.action_space))
+        if info_key is not None:
+            if info_key not in info:
+                raise RunDirError(f"--info {info_key}: the env's info has no such key; it has "
+                                  f"{', '.join(sorted(info))}")
+            if env.unwrapped.episode_step > from_step:  # type: ignore[attr-defined]
+                readings.append(float(info[info_key]))
+        total += float(reward)
+        done = terminated or truncated
+        percept = perception.observe(obs, action, float(reward), False,
+                                     change_point(spec, False, int(info["global_step"])))
+    return total, float(np.mean(readings)) if readings else float("nan")
+
+
+def table(responses: list[Response], values: list[float], info_key: str | None) -> str:
+    """Rows per run, then the mean per method: `return` or `return / info` per value."""
+    def cells(returns: list[dict[float, float]], info: list[dict[float, float]]) -> str:
+        out = []
+        for value in values:
+            text = f"{statistics.mean(r[value] for r in returns):7.1f}"
+            if info_key is not None:
+                text += f" / {statistics.mean(i[value] for i in info):5.2f}"
+            out.append(f"{text:>15}")
+        return " ".join(out)
+
+    width = max(len(r.run) for r in responses)
+    head = "return" + (f" / {info_key}" if info_key else "")
+    lines = [f"{head}, per held value", f"{'':{width}} " + " ".join(
+        f"{value:>15g}" for value in values)]
+    lines += [f"{r.run:{width}} {cells([r.returns], [r.info])}" for r in responses]
+    methods: dict[str, list[Response]] = defaultdict(list)
+    for response in responses:
+        methods[response.method].append(response)
+    if len(responses) > len(methods):
+        for method, group in methods.items():
+            means = cells([r.returns for r in group], [r.info for r in group])
+            lines.append(f"{f'mean {method} ({len(group)})':{width}} {means}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m pixel_fans.bench.factor_response",
+                                     description=__doc__)
+    parser.add_argument("runs", nargs="+", type=Path,
+                        help="run directories, or folders of them (e.g. runs/learning)")
+    parser.add_argument("--factor", required=True, help="true factor to hold, e.g. wind")
+    parser.add_argument("--values", type=float, nargs="+", required=True,
+                        help="values to hold it at")
+    parser.add_argument("--episodes", type=int, default=3, help="episodes per value")
+    parser.add_argument("--info", dest="info_key", help="info key to average, e.g. x_velocity")
+    parser.add_argument("--from-step", type=int, default=0,
+                        help="average --info over each episode's steps from this 0-based index on")
+    args = parser.parse_args(argv)
+    if args.episodes < 1 or args.from_step < 0:
+        parser.error("--episodes must be >= 1 and --from-step >= 0")
+    try:
+        responses = [factor_response(run, args.factor, args.values, args.episodes,
+                                     args.info_key, args.from_step)
+                     for run in run_dirs(args.runs)]
+    except (RunDirError, NoCheckpoint) as error:
+        print(f"pixel_fans.bench.factor_response: error: {error}", file=sys.stderr)
+        return 2
+    print(table(responses, args.values, args.info_key))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
