@@ -93,7 +93,9 @@ class TrainConfig:
     """Where the run writes config, metrics, checkpoints, graph and recording (default:
     runs/TASK-METHOD-SEED)."""
     resume: str | None = None
-    """Continue the run in this folder from its newest good checkpoint."""
+    """Continue the run in this folder from its newest good checkpoint, with its saved config;
+    only --total-steps (to train a finished run on), --device, --threads, --rerun-spawn and
+    --rerun-connect may be given with it."""
     preset: Preset = "cpu"
     """Budget and sizes: debug (tests), cpu (default without CUDA), paper (default with CUDA)."""
     eval_every: int = 5_000

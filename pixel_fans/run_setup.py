@@ -13,7 +13,9 @@ import importlib
 import os
 import sys
 import tempfile
+from collections.abc import Collection, Mapping
 from pathlib import Path
+from typing import Any
 
 import torch
 
@@ -119,11 +121,21 @@ def check_rendering(spec: EnvSpec) -> None:
             raise UsageError(str(error)) from error
 
 
-def prepare_run(config: TrainConfig) -> tuple[TrainConfig, Path, bool]:
-    """`(config, run_dir, resuming)`: the saved config when resuming, else this one.
+RESUME_OVERRIDES = ("total_steps", "device", "threads", "rerun_spawn", "rerun_connect")
+"""The config fields a resumed run may take from the command line instead of its saved config:
+its budget, and where and how it runs."""
+
+
+def prepare_run(config: TrainConfig, overrides: Collection[str] = ()
+                ) -> tuple[TrainConfig, Path, bool]:
+    """`(config, run_dir, resuming)`: the saved config when resuming (with the fields named in
+    `overrides`, a subset of RESUME_OVERRIDES, taken from `config`), else this one.
 
     Nothing is created here: the trainer makes the run dir once every check has passed.
     """
+    unknown = sorted(set(overrides) - set(RESUME_OVERRIDES))
+    if unknown:
+        raise ValueError(f"a resumed run cannot override {unknown}")
     if config.resume:
         run_dir = Path(config.resume)
         saved = run_dir / "config.json"
@@ -131,7 +143,8 @@ def prepare_run(config: TrainConfig) -> tuple[TrainConfig, Path, bool]:
             raise UsageError(f"--resume {run_dir}: no run there (it needs config.json and "
                              "checkpoints/); start a new run without --resume")
         resumed = TrainConfig.from_json(saved.read_text())
-        resumed = dataclasses.replace(resumed, resume=str(run_dir), run_dir=str(run_dir))
+        resumed = dataclasses.replace(resumed, resume=str(run_dir), run_dir=str(run_dir),
+                                      **{name: getattr(config, name) for name in overrides})
         check_writable(run_dir)
         return resumed, run_dir, True
     run_dir = Path(config.run_dir or os.path.join(
@@ -141,3 +154,14 @@ def prepare_run(config: TrainConfig) -> tuple[TrainConfig, Path, bool]:
                          "or pick another --run-dir")
     check_writable(run_dir)
     return dataclasses.replace(config, run_dir=str(run_dir)), run_dir, False
+
+
+def check_resume_budget(config: TrainConfig, run_dir: Path, state: Mapping[str, Any]) -> None:
+    """A resumed run must have steps left: a finished one needs a larger --total-steps."""
+    done = int(state["policy_steps"])
+    if state.get("finished") and config.total_steps <= done:
+        raise UsageError(f"{run_dir} has finished its {done} policy steps; to train it on, "
+                         f"resume with --total-steps N for an N above {done}")
+    if config.total_steps < done:
+        raise UsageError(f"--total-steps {config.total_steps}: {run_dir} has taken {done} "
+                         "policy steps already; give a larger budget")

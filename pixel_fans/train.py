@@ -11,6 +11,7 @@ written); 1 and a traceback only for a bug.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import signal
 import sys
 from collections.abc import Sequence
@@ -60,8 +61,30 @@ def parse_config(argv: Sequence[str] | None = None) -> TrainConfig:
     return dataclass_from_namespace(TrainConfig, namespace)
 
 
+def given_fields(argv: Sequence[str] | None = None) -> set[str]:
+    """The config fields that the command line sets itself (not from a default)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    unset = object()  # argparse fills in a default only where the namespace has no value yet
+    names = [field.name for field in dataclasses.fields(TrainConfig)]
+    namespace = argparse.Namespace(**dict.fromkeys(names, unset))
+    build_parser(default_preset()).parse_args(argv, namespace)
+    return {name for name in names if getattr(namespace, name) is not unset}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     config = parse_config(argv)
+    from pixel_fans.run_setup import RESUME_OVERRIDES
+
+    overrides: set[str] = set()
+    if config.resume:
+        given = given_fields(argv) - {"resume", "preset"}
+        overrides = given & set(RESUME_OVERRIDES)
+        if given - overrides:
+            flags = ", ".join(sorted("--" + name.replace("_", "-") for name in given - overrides))
+            allowed = ", ".join("--" + name.replace("_", "-") for name in RESUME_OVERRIDES)
+            return _fail(f"error: {flags}: a resumed run keeps its saved config (only {allowed} "
+                         "may be given with --resume); start a new run to change it",
+                         USAGE_ERROR)
     from pixel_fans.checkpoint import NoCheckpoint, UnsafeCheckpoint
     from pixel_fans.envs.rendering import RenderingUnavailable
     from pixel_fans.interrupts import EXIT_CODES, RunInterrupted
@@ -69,7 +92,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from pixel_fans.trainer import TrainingDiverged, run
 
     try:
-        run(config)
+        run(config, resume_overrides=overrides)
     except (UsageError, RenderingUnavailable, NoCheckpoint, UnsafeCheckpoint) as error:
         return _fail(f"error: {error}", USAGE_ERROR)
     except TrainingDiverged as error:

@@ -9,12 +9,16 @@
 
 Checkpoints are written at the first episode end after every `checkpoint_every` policy steps (so a
 resumed run continues exactly where an uninterrupted one would be) and at exit, also on SIGINT /
-SIGTERM (then mid-episode: the resumed run starts a fresh episode).
+SIGTERM (then mid-episode: the resumed run starts a fresh episode). The one written after the
+final evaluation is marked finished: resuming it needs a larger `total_steps`, and the run then
+trains on from where it stopped (its metrics.jsonl keeps the earlier `final/` row; the last one
+is the run's).
 """
 
 from __future__ import annotations
 
 import warnings
+from collections.abc import Collection
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +41,7 @@ from pixel_fans.run_logging import RunLogger
 from pixel_fans.run_setup import (
     UsageError,
     check_rendering,
+    check_resume_budget,
     check_values,
     prepare_run,
     resolve_device,
@@ -366,7 +371,7 @@ class Trainer:
         self.logger.recorder.set_time(self.step, self.episodes)
         log_step_views(self.logger.recorder, self.model, self.spec, obs, action, percept, info)
 
-    def payload(self, mid_episode: bool) -> dict[str, Any]:
+    def payload(self, mid_episode: bool, finished: bool = False) -> dict[str, Any]:
         assert self.sac is not None and self.inputs is not None
         env = self.env.unwrapped
         recorder = self.logger.recorder if self.logger is not None else None
@@ -374,7 +379,7 @@ class Trainer:
             "config": self.config.to_json(),
             "step": self.step, "policy_steps": self.policy_steps, "episodes": self.episodes,
             "evaluations": self.evaluations, "next_checkpoint": self.next_checkpoint,
-            "next_eval": self.next_eval, "mid_episode": mid_episode,
+            "next_eval": self.next_eval, "mid_episode": mid_episode, "finished": finished,
             "model": self.updater.state_dict() if self.updater is not None else None,
             "sac": self.sac.state_dict(), "inputs": self.inputs.state_dict(),
             "replay": self.replay.state_dict(), "perception": self.perception.state_dict(),
@@ -386,8 +391,9 @@ class Trainer:
             "recording_id": recorder.recording_id if recorder is not None else None,
         }
 
-    def save(self, mid_episode: bool) -> Path:
-        return save_checkpoint(self.run_dir, self.step, self.payload(mid_episode),
+    def save(self, mid_episode: bool, finished: bool = False) -> Path:
+        """A checkpoint; `finished` marks the one written after the final evaluation."""
+        return save_checkpoint(self.run_dir, self.step, self.payload(mid_episode, finished),
                                self.config.keep_checkpoints)
 
     def restore(self, state: dict[str, Any]) -> None:
@@ -422,13 +428,17 @@ def _row(values: np.ndarray | None) -> np.ndarray | None:
     return None if values is None else values[None]
 
 
-def run(config: TrainConfig, *, stop_after: int | None = None) -> dict[str, float]:
+def run(config: TrainConfig, *, stop_after: int | None = None,
+        resume_overrides: Collection[str] = ()) -> dict[str, float]:
     """Train as `config` says; returns the final summary (also printed and logged).
 
     stop_after: stop cleanly at the first episode end after this many policy steps, with a
     checkpoint (for resume tests), as if the run had been interrupted there.
+    resume_overrides: with `config.resume`, the fields (of `RESUME_OVERRIDES`) taken from
+    `config` rather than the saved config, which is rewritten with them; a larger
+    `total_steps` trains a finished run on.
     """
-    config, run_dir, resuming = prepare_run(config)
+    config, run_dir, resuming = prepare_run(config, resume_overrides)
     check_values(config, resolve_pixels(config))
     device = resolve_device(config.device)
     if config.threads > 0:
@@ -440,6 +450,9 @@ def run(config: TrainConfig, *, stop_after: int | None = None) -> dict[str, floa
         state = None
         if resuming:
             state, path = load_latest(run_dir)
+            check_resume_budget(config, run_dir, state)
+            if resume_overrides:
+                save_config(config, run_dir)
             if state.get("mid_episode"):
                 warnings.warn(f"{path.name} was written mid-episode: that episode restarts",
                               stacklevel=2)
@@ -464,7 +477,7 @@ def run(config: TrainConfig, *, stop_after: int | None = None) -> dict[str, floa
                 return dict(trainer.last_eval)
             if trainer.last_eval_step != trainer.policy_steps:
                 trainer._evaluate()
-            trainer.save(mid_episode=False)
+            trainer.save(mid_episode=False, finished=True)
             if trainer.model is not None:
                 trainer.model.graph().save(run_dir / "graph.json")
             summary = dict(trainer.last_eval)

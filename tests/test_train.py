@@ -8,7 +8,7 @@ import pytest
 
 from pixel_fans.config import TrainConfig, preset_defaults
 from pixel_fans.model_training import model_config
-from pixel_fans.train import parse_config
+from pixel_fans.train import main, parse_config
 from pixel_fans.trainer import run
 
 SYMBOLIC = "half_cheetah_wind_aep"
@@ -100,6 +100,30 @@ def test_resume_gives_the_same_metrics_as_a_straight_run(tmp_path: Path) -> None
     assert len(metrics(tmp_path / "halves")) < len(metrics(tmp_path / "straight"))
     run(TrainConfig(**{**preset_defaults("debug"), "resume": str(tmp_path / "halves")}))
     assert metrics(tmp_path / "halves") == metrics(tmp_path / "straight")
+
+
+def test_a_finished_run_trains_on_with_a_larger_budget(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # budgets and evaluations at episode ends (50 steps), where a straight run passes too
+    aligned = dict(task=SYMBOLIC, pixels=False, eval_every=50)
+    run(debug_config(tmp_path, "longer", total_steps=200, **aligned))
+    run(debug_config(tmp_path, "extended", total_steps=100, **aligned))
+    extended = tmp_path / "extended"
+    before = metrics(extended)
+    capsys.readouterr()
+    assert main(["--resume", str(extended)]) == 2
+    assert "has finished its 100 policy steps; to train it on, resume with --total-steps N" in (
+        capsys.readouterr().err)
+    assert main(["--resume", str(extended), "--total-steps", "200", "--seed", "3"]) == 2
+    assert "--seed: a resumed run keeps its saved config" in capsys.readouterr().err
+    assert metrics(extended) == before  # refused: nothing appended
+
+    assert main(["--resume", str(extended), "--total-steps", "200"]) == 0
+    assert TrainConfig.from_json((extended / "config.json").read_text()).total_steps == 200
+    rows = metrics(extended)
+    assert rows[:len(before)] == before and "final/return" in before[-1]
+    # but for the first final row, the same metrics as a run given 200 steps from the start
+    assert before[:-1] + rows[len(before):] == metrics(tmp_path / "longer")
 
 
 def test_cli_presets_and_flags() -> None:
