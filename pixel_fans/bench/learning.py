@@ -5,7 +5,8 @@ at a time, one torch thread each) and prints the mean and standard deviation ove
 final evaluation return, and (when both run) the score normalised between SAC (0) and the
 Oracle (1). `--methods fans` with flags after `--` measures a FANS-RL variant alone. Each run
 keeps its run dir (metrics, checkpoints, graph) under --out; running the script again resumes a
-run dir that holds a checkpoint and reads a finished one.
+run dir that holds a checkpoint and reads a finished one, and with a larger --steps trains the
+finished runs on (`train --resume --total-steps`).
 """
 
 from __future__ import annotations
@@ -25,26 +26,31 @@ METHODS = ("fans", "sac", "oracle")
 
 
 def final_return(run_dir: Path) -> float | None:
-    """The run's `final/return` from its metrics.jsonl; None while it has not finished."""
+    """The run's `final/return`, the last row of its metrics.jsonl; None while it has not
+    finished (also while a finished run is being trained on: its rows follow the old final one)."""
     metrics = run_dir / "metrics.jsonl"
     lines = metrics.read_text().splitlines() if metrics.exists() else []
-    for line in reversed(lines):
-        row = json.loads(line)
-        if "final/return" in row:
-            return float(row["final/return"])
-    return None
+    last = json.loads(lines[-1]) if lines else {}
+    return float(last["final/return"]) if "final/return" in last else None
 
 
-def train_run(run_dir: Path, command: list[str]) -> tuple[float, bool]:
-    """A `python -m pixel_fans.train` run into `run_dir`: read if it finished, resumed if it has
-    a checkpoint, else started with `command` (output appended to RUN_DIR.log).
+def train_run(run_dir: Path, command: list[str], steps: int) -> tuple[float, bool]:
+    """A `python -m pixel_fans.train` run of `steps` policy steps into `run_dir`: read if it
+    finished them, resumed to them if it has a checkpoint (so a finished shorter run trains on),
+    else started with `command` (output appended to RUN_DIR.log).
 
     Returns its final return and whether this call trained (False: a finished run was read)."""
+    saved = run_dir / "config.json"
+    budget = json.loads(saved.read_text())["total_steps"] if saved.is_file() else None
+    if budget is not None and budget > steps:
+        raise RuntimeError(f"{run_dir} holds a run of {budget} steps, more than the {steps} "
+                           "asked for; give another --out")
     finished = final_return(run_dir)
-    if finished is not None:
+    if finished is not None and budget == steps:
         return finished, False
     if (run_dir / "checkpoints").is_dir():
-        command = [sys.executable, "-m", "pixel_fans.train", "--resume", str(run_dir)]
+        command = [sys.executable, "-m", "pixel_fans.train", "--resume", str(run_dir),
+                   "--total-steps", str(steps)]
     run_dir.parent.mkdir(parents=True, exist_ok=True)
     with open(run_dir.parent / f"{run_dir.name}.log", "a") as handle:
         subprocess.run(command, stdout=handle, stderr=subprocess.STDOUT, check=True)
@@ -81,7 +87,7 @@ def train(job: tuple[str, int], args: argparse.Namespace) -> tuple[float, bool]:
         sys.executable, "-m", "pixel_fans.train", "--task", args.task, "--symbolic",
         "--method", method, "--seed", str(seed), "--preset", args.preset,
         "--total-steps", str(args.steps), "--run-dir", str(run_dir), "--no-rerun",
-        "--eval-episodes", str(args.eval_episodes), *args.extra])
+        "--eval-episodes", str(args.eval_episodes), *args.extra], args.steps)
 
 
 def main() -> None:
