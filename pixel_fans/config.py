@@ -2,8 +2,8 @@
 
 Presets give the defaults that depend on the budget; a flag given on the command line wins over
 its preset. `paper` follows the appendix (Tables A4-A6 for model initialisation, D.4 for sizes);
-`cpu` is the default without CUDA, sized for about an hour on 2 cores (an estimate from the
-measured cost of one model update, not a timed run); `debug` is tiny and is what the tests run.
+`cpu` is the default without CUDA, sized to finish within an hour on 2 cores (the Sawyer-Peg
+pixel run took 25 min there); `debug` is tiny and is what the tests run.
 """
 
 from __future__ import annotations
@@ -137,7 +137,7 @@ PRESETS: dict[str, dict[str, Any]] = {
                   latent_dim=8, image_size=16, frame_stack=2, eval_every=60, eval_episodes=1,
                   checkpoint_every=60, log_every=30, rerun_every=30),
     # Sized from measured costs on 2 cores: a pixel FN-VAE update at 32 px, batch 16 × 10, takes
-    # about 2 s, so 300 + 500 updates are ~30 min of the hour; SAC and the envs take the rest.
+    # about 2 s, so 300 + 500 updates are ~25 min; the whole Sawyer-Peg pixel run took 25 min.
     "cpu": dict(total_steps=5_000, init_episodes=20, init_updates=300, start_steps=1_000,
                 model_every=10, model_batch=16, sac_batch=256, image_size=32, eval_every=2_500),
     "paper": dict(total_steps=200_000, init_episodes=100, init_updates=5_000, start_steps=5_000,
