@@ -136,8 +136,8 @@ PRESETS: dict[str, dict[str, Any]] = {
                   model_every=4, sequence_length=4, model_batch=4, sac_batch=32, replay_size=2_000,
                   latent_dim=8, image_size=16, frame_stack=2, eval_every=60, eval_episodes=1,
                   checkpoint_every=60, log_every=30, rerun_every=30),
-    # Sized from measured costs on 2 cores: a pixel FN-VAE update at 32 px, batch 16 × 10, takes
-    # about 2 s, so 300 + 500 updates are ~25 min; the whole Sawyer-Peg pixel run took 25 min.
+    # Sized from the measured cost of a pixel FN-VAE update at 32 px, batch 16 × 10 (about 2 s,
+    # 300 + 500 of them); timed end to end, the Sawyer-Peg pixel run took 25 min on 2 cores.
     "cpu": dict(total_steps=5_000, init_episodes=20, init_updates=300, start_steps=1_000,
                 model_every=10, model_batch=16, sac_batch=256, image_size=32, eval_every=2_500),
     "paper": dict(total_steps=200_000, init_episodes=100, init_updates=5_000, start_steps=5_000,
