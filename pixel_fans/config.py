@@ -38,6 +38,10 @@ class TrainConfig:
     """Camera name (default: the task's own)."""
     env_module: str | None = None
     """Module imported before building a gym:ID task, so it can register the id."""
+    task_options: str | None = None
+    """Task constructor options, KEY=VALUE[,KEY=VALUE...]: e.g. degree=0.3 on
+    half_cheetah_wind_speed_aep, wind_scale=2 on the Half-Cheetah wind tasks (`python -m
+    pixel_fans.envs` lists each task's); any gym.make argument on a gym:ID."""
     method: Method = "fans"
     """fans (FANS-RL), sac (no θ, the same observation), oracle (SAC given the true θ)."""
     no_smoothness: bool = False

@@ -31,7 +31,7 @@ from pixel_fans.checkpoint import checkpoint_paths, load_latest, save_checkpoint
 from pixel_fans.config import TrainConfig, save_config
 from pixel_fans.envs import make_env
 from pixel_fans.envs.base import NonStationaryEnv
-from pixel_fans.envs.registry import MissingSuite
+from pixel_fans.envs.registry import MissingSuite, parse_task_options
 from pixel_fans.envs.schedules import restore_rng, rng_state
 from pixel_fans.evaluation import evaluate, theta_vector, to_env_action
 from pixel_fans.features import PolicyInputs, Standardizer
@@ -68,6 +68,7 @@ class Trainer:
         env_kwargs: dict[str, Any] = dict(pixels=pixels, image_size=config.image_size,
                                           frame_stack=config.frame_stack, camera=config.camera)
         try:
+            env_kwargs.update(parse_task_options(config.task, config.task_options))
             self.env, self.spec = make_env(config.task, seed=derive_seed(config.seed, "env"),
                                            **env_kwargs)
             self.eval_env, _ = make_env(config.task, seed=derive_seed(config.seed, "eval"),
@@ -462,7 +463,9 @@ def run(config: TrainConfig, *, stop_after: int | None = None,
         recorder = build_recorder(config, trainer.spec, run_dir, trainer.model,
                                   recording_id=state.get("recording_id") if state else None)
         trainer.logger = RunLogger(run_dir, config.total_steps, recorder)
-        print(f"pixel_fans: {config.task} ({'pixels' if trainer.spec.pixels else 'symbolic'}), "
+        options = f" [{config.task_options}]" if config.task_options else ""
+        print(f"pixel_fans: {config.task}{options} "
+              f"({'pixels' if trainer.spec.pixels else 'symbolic'}), "
               f"method {config.method}, preset {config.preset}, device {device}, "
               f"{config.init_episodes} init episodes + {config.total_steps} steps, "
               f"run dir {run_dir}", flush=True)

@@ -99,6 +99,23 @@ def test_wind_moves_the_cheetah() -> None:
     assert windy < calm - 0.3  # pushed back by the head wind
 
 
+def test_wind_scale_multiplies_the_force_not_theta() -> None:
+    def run(wind_scale: float) -> tuple[float, float, float]:
+        env, _ = make_env("half_cheetah_wind_aep_linear", seed=1, wind_scale=wind_scale)
+        _, info = env.reset()
+        force = float(env.unwrapped.data.xfrc_applied[env.unwrapped.model.body("torso").id, 0])
+        for _ in range(40):
+            env.step(np.zeros(6))
+        return info["theta"]["wind"], force, float(env.unwrapped.data.qpos[0])
+
+    (theta, force, x), (theta2, force2, x2) = run(1.0), run(2.0)
+    assert theta == theta2 == pytest.approx(35.0)  # f_w(0), the schedule's value either way
+    assert (force, force2) == (pytest.approx(-35.0), pytest.approx(-70.0))
+    assert x2 < x - 0.3  # pushed back further
+    with pytest.raises(ValueError, match="wind_scale must be >= 0"):
+        make_env("half_cheetah_wind_aep", wind_scale=-1)
+
+
 def test_held_factor_overrides_the_schedule_through_change_points() -> None:
     env, _ = make_env("half_cheetah_wind_wep", seed=0)  # changes every 10 steps
     env.unwrapped.hold_factors({"wind": 7.0})

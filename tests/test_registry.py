@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from pixel_fans.envs import TASKS, UnknownTask, make_env
+from pixel_fans.envs.registry import parse_task_options
 
 PAPER_TASKS = [
     "sawyer_peg", "sawyer_reach", "half_cheetah_wind_cont", "half_cheetah_wind_aep",
@@ -23,6 +24,7 @@ def test_listing_names_every_task() -> None:
         assert name in out
     assert any(name.startswith("robosuite_") for name in TASKS)
     assert "robosuite_" in out
+    assert "degree, wind_scale" in out  # the --task-options column
 
 
 def test_unknown_task_names_the_closest() -> None:
@@ -43,3 +45,17 @@ def test_gym_task_symbolic_only_and_box_only() -> None:
         make_env("gym:NoSuchEnv-v0")
     with pytest.raises(ValueError, match="symbolic only"):
         make_env("gym:Pendulum-v1", pixels=True)
+
+
+def test_task_options_parse_and_name_what_a_task_takes() -> None:
+    assert parse_task_options("half_cheetah_wind_speed_aep", "degree=0.3, wind_scale=2") == {
+        "degree": 0.3, "wind_scale": 2}
+    assert parse_task_options("sawyer_peg", None) == {}
+    assert parse_task_options("gym:Pendulum-v1", "g=5.0,render_mode=rgb_array") == {
+        "g": 5.0, "render_mode": "rgb_array"}  # any gym.make argument
+    with pytest.raises(ValueError, match=r"sawyer_peg has no option degree \(its options: none"):
+        parse_task_options("sawyer_peg", "degree=1")
+    with pytest.raises(ValueError, match="'degree' is not KEY=VALUE"):
+        parse_task_options("half_cheetah_wind_speed_aep", "degree")
+    env, _ = make_env("gym:Pendulum-v1", **parse_task_options("gym:Pendulum-v1", "g=2.5"))
+    assert env.unwrapped.g == 2.5

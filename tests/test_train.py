@@ -9,6 +9,7 @@ import pytest
 from pixel_fans.config import TrainConfig, preset_defaults
 from pixel_fans.model_training import model_config
 from pixel_fans.train import main, parse_config
+from pixel_fans.trained_run import restore_trainer
 from pixel_fans.trainer import run
 
 SYMBOLIC = "half_cheetah_wind_aep"
@@ -57,6 +58,16 @@ def test_any_gymnasium_box_env(tmp_path: Path) -> None:
     summary = run(debug_config(tmp_path, task="gym:Pendulum-v1", total_steps=200,
                                eval_every=0, init_episodes=1, start_steps=100))
     assert summary["eval/return"] < 0
+
+
+def test_task_options_reach_the_env_and_the_saved_config(tmp_path: Path) -> None:
+    run(debug_config(tmp_path, task=SYMBOLIC, method="sac", task_options="wind_scale=0.5",
+                     total_steps=60, eval_every=0))
+    trainer, _ = restore_trainer(tmp_path / "run", "cpu")  # built from config.json
+    assert trainer.config.task_options == "wind_scale=0.5"
+    assert trainer.env.unwrapped.wind_scale == trainer.eval_env.unwrapped.wind_scale == 0.5
+    trainer.close()
+    assert parse_config(["--task-options", "degree=0.3"]).task_options == "degree=0.3"
 
 
 @pytest.mark.parametrize("switch", ["no_smoothness", "no_masks", "no_compact", "no_sparsity",

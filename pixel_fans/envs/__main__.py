@@ -1,4 +1,5 @@
-"""`python -m pixel_fans.envs`: the task table (name, change factor, schedule, modes, length)."""
+"""`python -m pixel_fans.envs`: the task table (name, change factor, schedule, modes, length,
+options)."""
 
 from __future__ import annotations
 
@@ -9,17 +10,19 @@ from pixel_fans.envs.registry import TASKS
 
 def table() -> str:
     """The task table as aligned text."""
-    rows = [("task", "change factor", "schedule", "observations", "steps")]
+    rows = [("task", "change factor", "schedule", "observations", "steps", "--task-options")]
     for entry in TASKS.values():
         modes = "pixels (default), symbolic" if entry.pixels_default else "symbolic, pixels"
-        rows.append((entry.name, entry.change, entry.schedule, modes, str(entry.episode_length)))
-    widths = [max(len(row[col]) for row in rows) for col in range(4)]
-    lines = ["  ".join(cell.ljust(width) for cell, width in zip(row, widths, strict=False)) + "  "
-             + row[4] for row in rows]
-    lines.insert(1, "-" * len(lines[0]))
+        rows.append((entry.name, entry.change, entry.schedule, modes, str(entry.episode_length),
+                     ", ".join(entry.options)))
+    widths = [max(len(row[col]) for row in rows) for col in range(5)]
+    lines = ["  ".join(cell.ljust(width) for cell, width in zip(row, widths, strict=False))
+             + "  " + row[5] for row in rows]
+    lines = [line.rstrip() for line in lines]
+    lines.insert(1, "-" * max(len(line) for line in lines))
     lines.append("")
     lines.append("gym:ID  any gymnasium env with a Box observation (symbolic, no known change "
-                 "factor)")
+                 "factor); --task-options go to gym.make")
     return "\n".join(lines)
 
 

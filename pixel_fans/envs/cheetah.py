@@ -13,9 +13,10 @@ with v_x the torso's forward velocity and v_g the target speed: from the schedul
 changes (`speed_aep`, `wind_speed_aep`) and a fixed 1.5 m/s (the schedule's mean) elsewhere.
 
 Changes:
-- wind (θ^s `wind`): a horizontal force of f_w newtons on the torso, against the direction of
-  travel (a head wind, −x), through MuJoCo's `xfrc_applied`; kept on through the episode and
-  updated at each change point;
+- wind (θ^s `wind`): a horizontal force of `wind_scale` · f_w newtons on the torso, against the
+  direction of travel (a head wind, −x), through MuJoCo's `xfrc_applied`; kept on through the
+  episode and updated at each change point. θ stays f_w, the schedule's value; `wind_scale`
+  (default 1, the appendix's f_w read as newtons) is the option `--task-options wind_scale=X`;
 - disabled joint (θ^s `disabled_joint`, the actuator index 0-5): one actuator drawn uniformly from
   the factor RNG at each episode gets zero actuation, whatever the action says;
 - target speed (θ^r `target_speed`).
@@ -106,6 +107,7 @@ class HalfCheetahTask(NonStationaryEnv):
         *,
         variant: str,
         degree: float = 0.5,
+        wind_scale: float = 1.0,
         pixels: bool = False,
         image_size: int = 64,
         frame_stack: int = 4,
@@ -114,7 +116,10 @@ class HalfCheetahTask(NonStationaryEnv):
         render_mode: str | None = "rgb_array",
     ) -> None:
         schedules, theta_s, theta_r = cheetah_schedules(variant, degree)
+        if wind_scale < 0:
+            raise ValueError(f"wind_scale must be >= 0, got {wind_scale}")
         self.variant = variant
+        self.wind_scale = float(wind_scale)
         self.model = mujoco.MjModel.from_xml_path(MODEL_PATH)
         self.data = mujoco.MjData(self.model)
         self._torso = self.model.body("torso").id
@@ -147,7 +152,7 @@ class HalfCheetahTask(NonStationaryEnv):
         mujoco.mj_forward(self.model, self.data)
 
     def _apply_theta(self, theta: Mapping[str, float]) -> None:
-        self.data.xfrc_applied[self._torso, 0] = -theta.get("wind", 0.0)
+        self.data.xfrc_applied[self._torso, 0] = -self.wind_scale * theta.get("wind", 0.0)
         self._disabled = int(theta["disabled_joint"]) if "disabled_joint" in theta else None
 
     def _step_sim(self, action: np.ndarray) -> tuple[float, dict[str, Any]]:

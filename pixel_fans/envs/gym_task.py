@@ -72,6 +72,8 @@ def make_gym_task(task: str, *, seed: int | None = None, **kwargs: Any) -> tuple
         env = gym.make(env_id, **kwargs)
     except gym.error.Error as error:
         raise ValueError(f"{task}: {error}; register it first (e.g. with --env-module)") from error
+    except TypeError as error:  # an argument the env's constructor does not take
+        raise ValueError(f"{task}: {error}; check --task-options") from error
     obs_space, action_space = env.observation_space, env.action_space
     if not isinstance(obs_space, gym.spaces.Box) or len(obs_space.shape) != 1:
         env.close()

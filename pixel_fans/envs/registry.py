@@ -11,6 +11,7 @@ from __future__ import annotations
 import difflib
 import functools
 import importlib
+import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -50,11 +51,18 @@ class TaskEntry:
     """The pip distribution the suite needs (named in the error when it is missing)."""
     kwargs: dict[str, Any] = field(default_factory=dict)
     """Extra constructor arguments (the variant of a shared env class)."""
+    options: tuple[str, ...] = ()
+    """Constructor arguments a user may set (`--task-options KEY=VALUE`)."""
 
 
-def _cheetah(name: str, variant: str, change: str, schedule: str) -> TaskEntry:
+def _cheetah(name: str, variant: str, change: str, schedule: str,
+             options: tuple[str, ...] = ()) -> TaskEntry:
     return TaskEntry(name, "cheetah:HalfCheetahTask", change, schedule, 50, False,
-                     "gymnasium[mujoco]", {"variant": variant})
+                     "gymnasium[mujoco]", {"variant": variant}, options)
+
+
+WIND_OPTIONS = ("wind_scale",)
+"""Newtons per unit of the schedule's f_w (see envs/cheetah.py)."""
 
 
 def _minitaur(name: str, variant: str, change: str, schedule: str) -> TaskEntry:
@@ -72,22 +80,24 @@ TASKS: dict[str, TaskEntry] = {
                   "s^g_i = centre + [0.1|cos(0.2i)|, 0.1 sin(0.5i), 0.2]; r = -|hand - goal|",
                   150, False, "metaworld"),
         _cheetah("half_cheetah_wind_cont", "wind_cont", "wind force (D), continuous",
-                 "f_w = 10 + 10 sin(0.005 t)"),
+                 "f_w = 10 + 10 sin(0.005 t)", WIND_OPTIONS),
         _cheetah("half_cheetah_wind_aep", "wind_aep", "wind force (D), across episodes",
-                 "f_w = 10 + 10 sin(0.5 i)"),
+                 "f_w = 10 + 10 sin(0.5 i)", WIND_OPTIONS),
         _cheetah("half_cheetah_wind_aep_damping", "wind_aep_damping",
-                 "wind force (D), across episodes", "f_w = 10 + 3 * 1.01^(-ceil(i/10)) sin(0.5 i)"),
+                 "wind force (D), across episodes", "f_w = 10 + 3 * 1.01^(-ceil(i/10)) sin(0.5 i)",
+                 WIND_OPTIONS),
         _cheetah("half_cheetah_wind_aep_linear", "wind_aep_linear",
-                 "wind force (D), across episodes", "f_w = 5 + 0.02 |i - 1500|"),
+                 "wind force (D), across episodes", "f_w = 5 + 0.02 |i - 1500|", WIND_OPTIONS),
         _cheetah("half_cheetah_wind_wep", "wind_wep", "wind force (D), within episodes",
-                 "f_w = 10 + 10 sin(0.4 floor(t/10))"),
+                 "f_w = 10 + 10 sin(0.4 floor(t/10))", WIND_OPTIONS),
         _cheetah("half_cheetah_joint_aep", "joint_aep", "disabled joint (A), across episodes",
                  "one actuator chosen uniformly at each episode is zeroed"),
         _cheetah("half_cheetah_speed_aep", "speed_aep", "target speed (R), across episodes",
                  "v_g = 1.5 + 1.5 sin(0.2 i)"),
         _cheetah("half_cheetah_wind_speed_aep", "wind_speed_aep",
                  "wind force (D) + target speed (R), across episodes",
-                 "f_w = 10 + 10 sin(w i), v_g = 1.5 + 1.5 sin(w i), w = degree (0.5)"),
+                 "f_w = 10 + 10 sin(w i), v_g = 1.5 + 1.5 sin(w i), w = degree (0.5)",
+                 ("degree", *WIND_OPTIONS)),
         _minitaur("minitaur_mass_cont", "mass_cont", "mass (D), continuous",
                   "m_t = 1.0 + 0.75 sin(0.005 t)"),
         _minitaur("minitaur_mass_wep", "mass_wep", "mass (D), within episodes",
@@ -122,6 +132,32 @@ def get_task(name: str) -> TaskEntry:
         f"unknown task {name!r}{hint} (`python -m pixel_fans.envs` lists them; "
         f"or use {GYM_PREFIX}ID for a gymnasium env)"
     )
+
+
+def parse_task_options(task: str, text: str | None) -> dict[str, Any]:
+    """`--task-options` text, `KEY=VALUE[,KEY=VALUE...]`, as constructor arguments of `task`.
+
+    Values are read as JSON where they parse (numbers, true/false), else kept as strings. A
+    registered task takes only the options its row names; a gym:ID passes any to `gym.make`.
+    """
+    if not text:
+        return {}
+    options: dict[str, Any] = {}
+    for item in text.split(","):
+        key, equals, value = (part.strip() for part in item.partition("="))
+        if not equals or not key:
+            raise ValueError(f"--task-options {text!r}: {item!r} is not KEY=VALUE")
+        try:
+            options[key] = json.loads(value)
+        except json.JSONDecodeError:
+            options[key] = value
+    if not task.startswith(GYM_PREFIX):
+        allowed = get_task(task).options
+        unknown = sorted(set(options) - set(allowed))
+        if unknown:
+            raise ValueError(f"--task-options: {task} has no option {', '.join(unknown)} "
+                             f"(its options: {', '.join(allowed) or 'none'})")
+    return options
 
 
 def _import_builder(entry: TaskEntry) -> type:
