@@ -110,8 +110,9 @@ def main() -> None:
     jobs = [(method, seed) for method in methods for seed in range(args.seeds)]
     results, timing = run_jobs(jobs, lambda job: train(job, args), args.workers, args.out)
     means = {m: statistics.mean(results[(m, s)] for s in range(args.seeds)) for m in methods}
-    print(f"{args.task}, {args.seeds} seeds × {args.steps} policy steps (preset {args.preset}), "
-          f"{timing}")
+    flags = f" {' '.join(args.extra)}," if args.extra else ""
+    print(f"{args.task},{flags} {args.seeds} seeds × {args.steps} policy steps "
+          f"(preset {args.preset}), {timing}")
     print(f"{'method':8} {'final return':>14} {'± std':>8} {'normalised':>11}  per seed")
     span = means["oracle"] - means["sac"] if {"sac", "oracle"} <= set(means) else 0.0
     for method in methods:
