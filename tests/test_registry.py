@@ -55,6 +55,8 @@ def test_task_options_parse_and_name_what_a_task_takes() -> None:
         "g": 5.0, "render_mode": "rgb_array"}  # any gym.make argument
     with pytest.raises(ValueError, match=r"sawyer_peg has no option degree \(its options: none"):
         parse_task_options("sawyer_peg", "degree=1")
+    with pytest.raises(ValueError, match="image_size is set by the run's own flags"):
+        parse_task_options("gym:Pendulum-v1", "image_size=16")
     with pytest.raises(ValueError, match="'degree' is not KEY=VALUE"):
         parse_task_options("half_cheetah_wind_speed_aep", "degree")
     env, _ = make_env("gym:Pendulum-v1", **parse_task_options("gym:Pendulum-v1", "g=2.5"))

@@ -134,6 +134,10 @@ def get_task(name: str) -> TaskEntry:
     )
 
 
+MAKE_ENV_ARGUMENTS = ("pixels", "image_size", "frame_stack", "camera", "seed", "fast_render")
+"""What `make_env` sets itself (from the run's own flags), so never a task option."""
+
+
 def parse_task_options(task: str, text: str | None) -> dict[str, Any]:
     """`--task-options` text, `KEY=VALUE[,KEY=VALUE...]`, as constructor arguments of `task`.
 
@@ -151,6 +155,11 @@ def parse_task_options(task: str, text: str | None) -> dict[str, Any]:
             options[key] = json.loads(value)
         except json.JSONDecodeError:
             options[key] = value
+    flags = sorted(set(options) & set(MAKE_ENV_ARGUMENTS))
+    if flags:
+        raise ValueError(f"--task-options: {', '.join(flags)} is set by the run's own flags "
+                         "(--pixels, --image-size, --frame-stack, --camera, --seed), not a task "
+                         "option")
     if not task.startswith(GYM_PREFIX):
         allowed = get_task(task).options
         unknown = sorted(set(options) - set(allowed))
