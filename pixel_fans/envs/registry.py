@@ -11,6 +11,7 @@ from __future__ import annotations
 import difflib
 import functools
 import importlib
+import inspect
 import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -134,10 +135,6 @@ def get_task(name: str) -> TaskEntry:
     )
 
 
-MAKE_ENV_ARGUMENTS = ("pixels", "image_size", "frame_stack", "camera", "seed", "fast_render")
-"""What `make_env` sets itself (from the run's own flags), so never a task option."""
-
-
 def parse_task_options(task: str, text: str | None) -> dict[str, Any]:
     """`--task-options` text, `KEY=VALUE[,KEY=VALUE...]`, as constructor arguments of `task`.
 
@@ -155,7 +152,8 @@ def parse_task_options(task: str, text: str | None) -> dict[str, Any]:
             options[key] = json.loads(value)
         except json.JSONDecodeError:
             options[key] = value
-    flags = sorted(set(options) & set(MAKE_ENV_ARGUMENTS))
+    own = inspect.signature(make_env).parameters  # what make_env sets from the run's flags
+    flags = sorted(key for key in options if key in own and own[key].kind is own[key].KEYWORD_ONLY)
     if flags:
         raise ValueError(f"--task-options: {', '.join(flags)} is set by the run's own flags "
                          "(--pixels, --image-size, --frame-stack, --camera, --seed), not a task "
