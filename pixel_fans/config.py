@@ -81,6 +81,9 @@ class TrainConfig:
     """Sequences per FN-VAE batch."""
     sac_batch: int = 256
     """Transitions per SAC batch (D.4.2)."""
+    critic_grad_clip: float = 0.0
+    """Clip each SAC critic step to this global gradient norm (0: unclipped, the paper's SAC);
+    10 held a FANS-RL critic that diverged unclipped (README)."""
     replay_size: int = 50_000
     """Replay capacity in env steps (D.4.2)."""
     latent_dim: int = 40

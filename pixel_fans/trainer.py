@@ -180,9 +180,12 @@ class Trainer:
                                     truncated=truncated, **stored)
                 previous_action, previous_reward = action, reward
         self.inputs = self._policy_inputs(np.stack(states), np.stack(truths))
-        self.sac = SAC(self.inputs.input_dim, spec.action_dim,
-                       SACConfig(batch_size=self.config.sac_batch), self.device,
+        self.sac = SAC(self.inputs.input_dim, spec.action_dim, self._sac_config(), self.device,
                        seed=derive_seed(self.config.seed, "sac"))
+
+    def _sac_config(self) -> SACConfig:
+        clip = self.config.critic_grad_clip
+        return SACConfig(batch_size=self.config.sac_batch, critic_grad_clip=clip or None)
 
     def _policy_inputs(self, states: np.ndarray, truths: np.ndarray) -> PolicyInputs:
         config, d = self.config, states.shape[1]
@@ -405,8 +408,8 @@ class Trainer:
             self.updater.load_state_dict(state["model"])
             self.model.freeze_graph()
         self.inputs = PolicyInputs.from_state(state["inputs"])
-        self.sac = SAC(self.inputs.input_dim, self.spec.action_dim,
-                       SACConfig(batch_size=self.config.sac_batch), self.device)
+        self.sac = SAC(self.inputs.input_dim, self.spec.action_dim, self._sac_config(),
+                       self.device)
         self.sac.load_state_dict(state["sac"])
         self.replay.load_state_dict(state["replay"])
         self.perception.load_state_dict(state["perception"])

@@ -66,6 +66,8 @@ CASES: dict[str, Case] = {
                                  ("is not writable", "Not a directory", "--run-dir")),
     "mask_warmup": Case(("--task", SYMBOLIC, "--init-updates", "10", "--mask-warmup-updates", "10"),
                         ("--mask-warmup-updates 10 leaves none of the 10 --init-updates",)),
+    "critic_grad_clip": Case(("--task", SYMBOLIC, "--critic-grad-clip", "-1"),
+                             ("--critic-grad-clip must be >= 0",)),
     "bad_choice": Case(("--task", SYMBOLIC, "--method", "sacc"),
                        ("argument --method: invalid choice: 'sacc'",)),
     "no_gl_backend": Case(("--task", "sawyer_peg", "--pixels"),

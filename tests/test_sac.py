@@ -13,7 +13,7 @@ import torch
 from pixel_fans.agent import SAC, ReplayBuffer, SACBatch, SACConfig
 
 KEYS = {"sac/critic_loss", "sac/actor_loss", "sac/alpha_loss", "sac/alpha", "sac/entropy",
-        "sac/q", "sac/q_target"}
+        "sac/q", "sac/q_target", "sac/critic_grad_norm"}
 
 
 @pytest.fixture(autouse=True)
@@ -74,6 +74,17 @@ def test_update_moves_every_network_and_polyak_averages_the_target(pendulum_batc
                                            sac.critic.parameters(), strict=True):
         torch.testing.assert_close(new_target, old + 0.005 * (new_critic - old))
     assert sac.updates == 1 and not any(p.requires_grad for p in sac.critic_target.parameters())
+
+
+@pytest.mark.parametrize("clip", [None, 0.5])
+def test_critic_grad_clip_bounds_the_critic_step(pendulum_batch, clip) -> None:
+    """Adam's first moment after one step is (1 − β1) g: its norm shows the gradient it got."""
+    sac = SAC(3, 1, SACConfig(critic_grad_clip=clip), "cpu", seed=0)
+    norm = sac.update(pendulum_batch)["sac/critic_grad_norm"]
+    assert norm > 0.5  # the clip below is active
+    moments = [sac.critic_optim.state[p]["exp_avg"] for p in sac.critic.parameters()]
+    seen = float(torch.nn.utils.get_total_norm(moments)) / 0.1
+    assert seen == pytest.approx(norm if clip is None else clip, rel=1e-4)
 
 
 @pytest.mark.parametrize("target_entropy", [None, 5.0])

@@ -70,6 +70,16 @@ def test_task_options_reach_the_env_and_the_saved_config(tmp_path: Path) -> None
     assert parse_config(["--task-options", "degree=0.3"]).task_options == "degree=0.3"
 
 
+def test_critic_grad_clip_reaches_sac_and_the_saved_config(tmp_path: Path) -> None:
+    run(debug_config(tmp_path, task=SYMBOLIC, method="sac", critic_grad_clip=10.0,
+                     total_steps=60, eval_every=0))
+    trainer, _ = restore_trainer(tmp_path / "run", "cpu")
+    assert trainer.sac.config.critic_grad_clip == 10.0
+    trainer.close()
+    assert any("sac/critic_grad_norm" in row for row in metrics(tmp_path / "run"))
+    assert parse_config([]).critic_grad_clip == 0.0  # unclipped unless asked
+
+
 @pytest.mark.parametrize("switch", ["no_smoothness", "no_masks", "no_compact", "no_sparsity",
                                     "mixed_theta"])
 def test_ablation_switches(tmp_path: Path, switch: str) -> None:

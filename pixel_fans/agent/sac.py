@@ -63,6 +63,8 @@ class SACConfig:
     """Smallest log standard deviation of the Gaussian before the tanh."""
     log_std_max: float = 2.0
     """Largest log standard deviation of the Gaussian before the tanh."""
+    critic_grad_clip: float | None = None
+    """Largest global gradient norm of a critic step (None: unclipped, the paper's SAC)."""
 
 
 @dataclass(frozen=True)
@@ -202,7 +204,8 @@ class SAC:
 
         Returns `sac/critic_loss`, `sac/actor_loss`, `sac/alpha_loss`, `sac/alpha` (after the
         step), `sac/entropy` (−mean log π of the batch's sampled actions), `sac/q` (mean Q_1 of
-        the batch's actions) and `sac/q_target` (mean TD target).
+        the batch's actions), `sac/q_target` (mean TD target) and `sac/critic_grad_norm` (the
+        critics' global gradient norm before any clipping).
         """
         cfg = self.config
         x = self._tensor(batch.inputs, (len(batch.inputs), self.input_dim), "inputs")
@@ -221,8 +224,12 @@ class SAC:
         critic_loss = 0.5 * (F.mse_loss(q1, target) + F.mse_loss(q2, target))
         self.critic_optim.zero_grad(set_to_none=True)
         critic_loss.backward()
-        if not _finite(critic_loss, self.critic):
+        critic_grad_norm = _grad_norm(self.critic)
+        if not _finite(critic_loss, critic_grad_norm):
             return self._skip()
+        if cfg.critic_grad_clip is not None:
+            nn.utils.clip_grads_with_norm_(self.critic.parameters(), cfg.critic_grad_clip,
+                                           critic_grad_norm)
         self.critic_optim.step()
 
         self.critic.requires_grad_(False)  # the actor's loss moves only the actor
@@ -231,7 +238,7 @@ class SAC:
         self.actor_optim.zero_grad(set_to_none=True)
         actor_loss.backward()
         self.critic.requires_grad_(True)
-        if not _finite(actor_loss, self.actor):
+        if not _finite(actor_loss, _grad_norm(self.actor)):
             return self._skip()
         self.actor_optim.step()
 
@@ -250,8 +257,10 @@ class SAC:
         self.skipped_in_row = 0
         values = torch.stack([critic_loss.detach(), actor_loss.detach(), alpha_loss.detach(),
                               self.log_alpha.detach().exp(), -log_prob.mean(),
-                              q1.detach().mean(), target.mean()]).tolist()  # one device sync
-        names = ("critic_loss", "actor_loss", "alpha_loss", "alpha", "entropy", "q", "q_target")
+                              q1.detach().mean(), target.mean(),
+                              critic_grad_norm]).tolist()  # one device sync
+        names = ("critic_loss", "actor_loss", "alpha_loss", "alpha", "entropy", "q", "q_target",
+                 "critic_grad_norm")
         return {f"sac/{name}": float(v) for name, v in zip(names, values, strict=True)}
 
     def _skip(self) -> dict[str, float]:
@@ -308,8 +317,12 @@ class SAC:
         self.skipped_total = int(state.get("skipped_total", 0))
 
 
-def _finite(loss: torch.Tensor, module: nn.Module) -> bool:
-    """Whether `loss` and the gradients it left on `module` are all finite (one device sync)."""
+def _grad_norm(module: nn.Module) -> torch.Tensor:
+    """The global norm of the gradients on `module` (0 when it has none)."""
     grads = [p.grad for p in module.parameters() if p.grad is not None]
-    norm = torch.nn.utils.get_total_norm(grads) if grads else loss.new_zeros(())
-    return bool(torch.isfinite(loss) & torch.isfinite(norm))
+    return torch.nn.utils.get_total_norm(grads) if grads else torch.zeros(())
+
+
+def _finite(loss: torch.Tensor, grad_norm: torch.Tensor) -> bool:
+    """Whether `loss` and the gradients behind `grad_norm` are all finite (one device sync)."""
+    return bool(torch.isfinite(loss) & torch.isfinite(grad_norm))
