@@ -184,8 +184,8 @@ class Trainer:
                        seed=derive_seed(self.config.seed, "sac"))
 
     def _sac_config(self) -> SACConfig:
-        clip = self.config.critic_grad_clip
-        return SACConfig(batch_size=self.config.sac_batch, critic_grad_clip=clip or None)
+        return SACConfig(batch_size=self.config.sac_batch,
+                         critic_grad_clip=self.config.critic_grad_clip)
 
     def _policy_inputs(self, states: np.ndarray, truths: np.ndarray) -> PolicyInputs:
         config, d = self.config, states.shape[1]

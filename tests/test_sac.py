@@ -76,7 +76,7 @@ def test_update_moves_every_network_and_polyak_averages_the_target(pendulum_batc
     assert sac.updates == 1 and not any(p.requires_grad for p in sac.critic_target.parameters())
 
 
-@pytest.mark.parametrize("clip", [None, 0.5])
+@pytest.mark.parametrize("clip", [0.0, 0.5])
 def test_critic_grad_clip_bounds_the_critic_step(pendulum_batch, clip) -> None:
     """Adam's first moment after one step is (1 − β1) g: its norm shows the gradient it got."""
     sac = SAC(3, 1, SACConfig(critic_grad_clip=clip), "cpu", seed=0)
@@ -84,7 +84,7 @@ def test_critic_grad_clip_bounds_the_critic_step(pendulum_batch, clip) -> None:
     assert norm > 0.5  # the clip below is active
     moments = [sac.critic_optim.state[p]["exp_avg"] for p in sac.critic.parameters()]
     seen = float(torch.nn.utils.get_total_norm(moments)) / 0.1
-    assert seen == pytest.approx(norm if clip is None else clip, rel=1e-4)
+    assert seen == pytest.approx(norm if clip == 0 else clip, rel=1e-4)
 
 
 @pytest.mark.parametrize("target_entropy", [None, 5.0])

@@ -63,8 +63,8 @@ class SACConfig:
     """Smallest log standard deviation of the Gaussian before the tanh."""
     log_std_max: float = 2.0
     """Largest log standard deviation of the Gaussian before the tanh."""
-    critic_grad_clip: float | None = None
-    """Largest global gradient norm of a critic step (None: unclipped, the paper's SAC)."""
+    critic_grad_clip: float = 0.0
+    """Largest global gradient norm of a critic step (0: unclipped, the paper's SAC)."""
 
 
 @dataclass(frozen=True)
@@ -227,7 +227,7 @@ class SAC:
         critic_grad_norm = _grad_norm(self.critic)
         if not _finite(critic_loss, critic_grad_norm):
             return self._skip()
-        if cfg.critic_grad_clip is not None:
+        if cfg.critic_grad_clip > 0:
             nn.utils.clip_grads_with_norm_(self.critic.parameters(), cfg.critic_grad_clip,
                                            critic_grad_norm)
         self.critic_optim.step()
@@ -319,8 +319,8 @@ class SAC:
 
 def _grad_norm(module: nn.Module) -> torch.Tensor:
     """The global norm of the gradients on `module` (0 when it has none)."""
-    grads = [p.grad for p in module.parameters() if p.grad is not None]
-    return torch.nn.utils.get_total_norm(grads) if grads else torch.zeros(())
+    return torch.nn.utils.get_total_norm([p.grad for p in module.parameters()
+                                          if p.grad is not None])
 
 
 def _finite(loss: torch.Tensor, grad_norm: torch.Tensor) -> bool:
