@@ -2,11 +2,12 @@
 
 Trains every method for every seed (each run a `python -m pixel_fans.train` process, `--workers`
 at a time, one torch thread each) and prints the mean and standard deviation over seeds of the
-final evaluation return, and (when both run) the score normalised between SAC (0) and the
-Oracle (1). `--methods fans` with flags after `--` measures a FANS-RL variant alone. Each run
-keeps its run dir (metrics, checkpoints, graph) under --out; running the script again resumes a
-run dir that holds a checkpoint and reads a finished one, and with a larger --steps trains the
-finished runs on (`train --resume --total-steps`).
+final evaluation return, each method's lead over SAC with the standard error of that difference
+(whether a gap stands out of the spread between seeds), and (when both run) the score normalised
+between SAC (0) and the Oracle (1). `--methods fans` with flags after `--` measures a FANS-RL
+variant alone. Each run keeps its run dir (metrics, checkpoints, graph) under --out; running the
+script again resumes a run dir that holds a checkpoint and reads a finished one, and with a larger
+--steps trains the finished runs on (`train --resume --total-steps`).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import sys
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from math import nan
 from pathlib import Path
 from typing import TypeVar
 
@@ -58,6 +60,17 @@ def train_run(run_dir: Path, command: list[str], steps: int) -> tuple[float, boo
     if value is None:
         raise RuntimeError(f"{run_dir} has no final/return: the run did not finish")
     return value, True
+
+
+def lead_over(values: list[float], baseline: list[float]) -> tuple[float, float]:
+    """mean(values) − mean(baseline) and its standard error, √(s²/n + s_b²/n_b) (independent
+    seeds; nan with fewer than two of either)."""
+    lead = statistics.mean(values) - statistics.mean(baseline)
+    if min(len(values), len(baseline)) < 2:
+        return lead, nan
+    variance = (statistics.variance(values) / len(values)
+                + statistics.variance(baseline) / len(baseline))
+    return lead, variance ** 0.5
 
 
 Job = TypeVar("Job")
@@ -109,18 +122,25 @@ def main() -> None:
     # FANS-RL runs first: they take about twice as long, so starting them early ends sooner
     jobs = [(method, seed) for method in methods for seed in range(args.seeds)]
     results, timing = run_jobs(jobs, lambda job: train(job, args), args.workers, args.out)
-    means = {m: statistics.mean(results[(m, s)] for s in range(args.seeds)) for m in methods}
+    per_seed = {m: [results[(m, s)] for s in range(args.seeds)] for m in methods}
+    means = {m: statistics.mean(values) for m, values in per_seed.items()}
     flags = f" {' '.join(args.extra)}," if args.extra else ""
     print(f"{args.task},{flags} {args.seeds} seeds × {args.steps} policy steps "
           f"(preset {args.preset}), {timing}")
-    print(f"{'method':8} {'final return':>14} {'± std':>8} {'normalised':>11}  per seed")
+    print(f"{'method':8} {'final return':>14} {'± std':>8} {'vs sac ± s.e.':>15} "
+          f"{'normalised':>11}  per seed")
     span = means["oracle"] - means["sac"] if {"sac", "oracle"} <= set(means) else 0.0
-    for method in methods:
-        values = [results[(method, s)] for s in range(args.seeds)]
+    for method, values in per_seed.items():
         spread = statistics.stdev(values) if len(values) > 1 else 0.0
-        normalised = (means[method] - means["sac"]) / span if span else float("nan")
+        versus = ""
+        if method != "sac" and "sac" in per_seed:
+            lead, error = lead_over(values, per_seed["sac"])
+            versus = f"{lead:+.1f} ± {error:.1f}"
+        # + 0.0: SAC's own score over a negative span would print as -0.00
+        normalised = (means[method] - means["sac"]) / span + 0.0 if span else nan
         shown = " ".join(f"{v:.1f}" for v in values)
-        print(f"{method:8} {means[method]:14.1f} {spread:8.1f} {normalised:11.2f}  {shown}")
+        print(f"{method:8} {means[method]:14.1f} {spread:8.1f} {versus:>15} "
+              f"{normalised:11.2f}  {shown}")
     summary = {"task": args.task, "steps": args.steps, "seeds": args.seeds,
                "preset": args.preset, "extra": args.extra,
                "results": {f"{m}-{s}": v for (m, s), v in results.items()}}
