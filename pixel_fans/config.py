@@ -83,7 +83,12 @@ class TrainConfig:
     """Transitions per SAC batch (D.4.2)."""
     critic_grad_clip: float = 0.0
     """Clip each SAC critic step to this global gradient norm (0: unclipped, the paper's SAC);
-    10 held a FANS-RL critic that diverged unclipped (README)."""
+    10 held a FANS-RL critic that diverged unclipped (docs/learning_check.md)."""
+    input_clip: float = 10.0
+    """Clip the policy's standardised states (and the Oracle's true θ) to ±this many standard
+    deviations of the initialisation data (0: off). Random episodes span a narrow range that
+    learned gaits leave by up to 40 (a tipped-over cheetah), where critics diverged unclipped
+    (docs/paper_map.md, departure 16)."""
     replay_size: int = 50_000
     """Replay capacity in env steps (D.4.2)."""
     latent_dim: int = 40
@@ -134,6 +139,7 @@ class TrainConfig:
     @classmethod
     def from_json(cls, text: str) -> TrainConfig:
         values: dict[str, Any] = json.loads(text)
+        values.setdefault("input_clip", 0.0)  # saved before the clip existed: trained without
         names = {field.name for field in dataclasses.fields(cls)}
         return cls(**{key: value for key, value in values.items() if key in names})
 

@@ -10,7 +10,8 @@ On pixels every method reads the same FN-VAE latent state s_t (the posterior mea
 inference network), so the baselines differ from FANS-RL only in the change factors they get:
 the comparison the paper makes, without giving FANS a better image encoder. With `no_compact`
 FANS sees all of s and θ. States and true θ are standardised with statistics of the
-initialisation data (fixed after it, so that replayed inputs keep their meaning).
+initialisation data (fixed after it, so that replayed inputs keep their meaning) and clipped to
+±`input_clip` of them: random episodes cover a narrow band that learned gaits leave far behind.
 """
 
 from __future__ import annotations
@@ -65,6 +66,8 @@ class PolicyInputs:
     """Standardisation of the state (symbolic) or latent state (pixels)."""
     theta_norm: Standardizer
     """Standardisation of the true θ (the Oracle's extra input)."""
+    input_clip: float
+    """Standardised values are clipped to ±input_clip (0: not clipped)."""
 
     @property
     def input_dim(self) -> int:
@@ -73,14 +76,19 @@ class PolicyInputs:
 
     def __call__(self, state: np.ndarray, theta_s: np.ndarray | None, theta_r: np.ndarray | None,
                  theta_true: np.ndarray) -> np.ndarray:
-        parts = [self.state_norm(state)[:, list(self.state_index)]]
+        parts = [self._clipped(self.state_norm(state))[:, list(self.state_index)]]
         if self.method == "fans":
             assert theta_s is not None and theta_r is not None, "FANS inputs need inferred θ"
             parts += [np.asarray(theta_s, np.float32)[:, list(self.theta_s_index)],
                       np.asarray(theta_r, np.float32)[:, list(self.theta_r_index)]]
         elif self.method == "oracle":
-            parts.append(self.theta_norm(theta_true))
+            parts.append(self._clipped(self.theta_norm(theta_true)))
         return np.concatenate(parts, axis=1).astype(np.float32)
+
+    def _clipped(self, standardised: np.ndarray) -> np.ndarray:
+        if self.input_clip <= 0:
+            return standardised
+        return np.clip(standardised, -self.input_clip, self.input_clip)
 
     def state_dict(self) -> dict[str, object]:
         return {"method": self.method, "state_index": list(self.state_index),
@@ -90,7 +98,8 @@ class PolicyInputs:
                 "theta_norm": self.theta_norm.state_dict()}
 
     @classmethod
-    def from_state(cls, state: Mapping[str, object]) -> PolicyInputs:
+    def from_state(cls, state: Mapping[str, object], input_clip: float) -> PolicyInputs:
+        """Rebuilt from `state_dict()`; the clip comes from the run's config."""
         def indices(key: str) -> tuple[int, ...]:
             values = state[key]
             assert isinstance(values, list | tuple)
@@ -100,4 +109,4 @@ class PolicyInputs:
         assert isinstance(state_norm, Mapping) and isinstance(theta_norm, Mapping)
         return cls(str(state["method"]), indices("state_index"), indices("theta_s_index"),
                    indices("theta_r_index"), Standardizer.from_state(state_norm),
-                   Standardizer.from_state(theta_norm))
+                   Standardizer.from_state(theta_norm), input_clip)

@@ -202,7 +202,8 @@ class Trainer:
                 theta_s_index = tuple(graph.theta_s_min_indices)
                 theta_r_index = tuple(graph.theta_r_min_indices)
         return PolicyInputs(config.method, state_index, theta_s_index, theta_r_index,
-                            Standardizer.fit(states), Standardizer.fit(truths))
+                            Standardizer.fit(states), Standardizer.fit(truths),
+                            config.input_clip)
 
     def _stored(self, percept: Percept, info: dict, change: bool) -> dict[str, Any]:
         latent = percept.state if self.spec.pixels else None
@@ -407,7 +408,7 @@ class Trainer:
         if self.updater is not None and self.model is not None:
             self.updater.load_state_dict(state["model"])
             self.model.freeze_graph()
-        self.inputs = PolicyInputs.from_state(state["inputs"])
+        self.inputs = PolicyInputs.from_state(state["inputs"], self.config.input_clip)
         self.sac = SAC(self.inputs.input_dim, self.spec.action_dim, self._sac_config(),
                        self.device)
         self.sac.load_state_dict(state["sac"])

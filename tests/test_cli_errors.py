@@ -68,6 +68,7 @@ CASES: dict[str, Case] = {
                         ("--mask-warmup-updates 10 leaves none of the 10 --init-updates",)),
     "critic_grad_clip": Case(("--task", SYMBOLIC, "--critic-grad-clip", "-1"),
                              ("--critic-grad-clip must be >= 0",)),
+    "input_clip": Case(("--task", SYMBOLIC, "--input-clip", "-1"), ("--input-clip must be >= 0",)),
     "bad_choice": Case(("--task", SYMBOLIC, "--method", "sacc"),
                        ("argument --method: invalid choice: 'sacc'",)),
     "no_gl_backend": Case(("--task", "sawyer_peg", "--pixels"),

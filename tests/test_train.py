@@ -4,6 +4,7 @@ determinism and resume."""
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from pixel_fans.config import TrainConfig, preset_defaults
@@ -78,6 +79,31 @@ def test_critic_grad_clip_reaches_sac_and_the_saved_config(tmp_path: Path) -> No
     trainer.close()
     assert any("sac/critic_grad_norm" in row for row in metrics(tmp_path / "run"))
     assert parse_config([]).critic_grad_clip == 0.0  # unclipped unless asked
+
+
+def test_input_clip_bounds_the_policy_inputs_and_older_runs_stay_unclipped(tmp_path: Path) -> None:
+    run(debug_config(tmp_path, task=SYMBOLIC, method="oracle", total_steps=60, eval_every=0))
+
+    def inputs_far_out() -> np.ndarray:
+        """The Oracle's inputs for a state 50 s.d. above and a θ 50 s.d. below the init data."""
+        trainer, _ = restore_trainer(tmp_path / "run", "cpu")
+        inputs = trainer.inputs
+        trainer.close()
+        state = inputs.state_norm.loc + 50 * inputs.state_norm.scale
+        theta = inputs.theta_norm.loc - 50 * inputs.theta_norm.scale
+        return inputs(state[None], None, None, theta[None])[0]
+
+    clipped = inputs_far_out()
+    assert parse_config([]).input_clip == 10.0
+    assert np.allclose(clipped[:-1], 10.0) and np.isclose(clipped[-1], -10.0)
+    # a run saved before the clip existed has no `input_clip` in its config: it resumes unclipped
+    saved = tmp_path / "run" / "config.json"
+    values = json.loads(saved.read_text())
+    del values["input_clip"]
+    saved.write_text(json.dumps(values))
+    unclipped = inputs_far_out()
+    assert np.allclose(unclipped[:-1], 50.0, rtol=1e-4) and np.isclose(unclipped[-1], -50.0,
+                                                                       rtol=1e-4)
 
 
 @pytest.mark.parametrize("switch", ["no_smoothness", "no_masks", "no_compact", "no_sparsity",
