@@ -254,9 +254,10 @@ def test_kill_9_loses_nothing_logged_and_resume_appends(
 def test_non_finite_updates_are_skipped_logged_and_stop_the_run(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     run_dir = tmp_path / "run"
+    # unclipped inputs, so that SAC's losses overflow too (the default clip holds them finite)
     code = main(["--preset", "debug", "--task", "gym:RobustnessTest/SaturatingSensor-v0",
                  "--env-module", ENVS, "--run-dir", str(run_dir), "--no-rerun",
-                 "--total-steps", "400", "--model-every", "1"])
+                 "--total-steps", "400", "--model-every", "1", "--input-clip", "0"])
     error = capsys.readouterr().err.strip().splitlines()[-1]
     assert code == 3, error
     assert "updates in a row had non-finite losses or gradients (skipped)" in error
