@@ -35,6 +35,18 @@ def test_held_wind_reaches_every_method(tmp_path: Path, capsys: pytest.CaptureFi
     assert [line.split()[0] for line in lines[2:]] == ["cheetah-fans", "cheetah-oracle"]
     assert len(lines[2].split()) == 1 + 2 * 3  # run, then "return / speed" per value
 
+    told = [factor_response(runs / "cheetah-oracle", "wind", [40.0], episodes=1, told=value)
+            for value in (None, 40.0, 0.0)]
+    assert told[1].returns == told[0].returns  # told the wind it meets: as if not told
+    assert told[2].returns != told[0].returns  # told another: the θ input changed the actions
+    assert main([str(runs / "cheetah-oracle"), "--factor", "wind", "--values", "0", "20",
+                 "--episodes", "1", "--told", "0", "20"]) == 0
+    heads = [line for line in capsys.readouterr().out.splitlines() if line.startswith("return")]
+    assert heads == [f"return, per held value, the Oracle's θ input set to {value}"
+                     for value in (0, 20)]
+    assert main([str(runs), "--factor", "wind", "--values", "0", "--told", "0"]) == 2
+    assert "is a fans run; --told sets the Oracle's θ input" in capsys.readouterr().err
+
     assert main([str(runs), "--factor", "gravity", "--values", "1"]) == 2
     assert "has no factor 'gravity'; its factors are wind" in capsys.readouterr().err
     assert main([str(tmp_path / "empty"), "--factor", "wind", "--values", "1"]) == 2

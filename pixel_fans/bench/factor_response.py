@@ -12,6 +12,10 @@ What each method gets of the held factor: the Oracle reads it as its θ input; F
 from what it observes, its FN-VAE carry kept across the episodes at one value (as it is across
 training episodes); SAC has the state alone. A policy that adapts holds its return across the
 values; one that misreads θ shows it as a speed off the target on either side.
+
+`--told U [U ...]` (Oracle runs only) decouples the two: the Oracle's θ input reads the factor as
+each U while the env holds it at each of `--values`, one table per U. It says whether a policy
+acts on the factor it meets or on the one it is told.
 """
 
 from __future__ import annotations
@@ -40,6 +44,8 @@ class Response:
 
     run: str
     method: str
+    told: float | None
+    """The factor's value in the Oracle's θ input (None: the held value itself)."""
     returns: dict[float, float]
     """Mean episode return."""
     info: dict[float, float]
@@ -61,8 +67,10 @@ def run_dirs(paths: list[Path]) -> list[Path]:
 
 
 def factor_response(run_dir: Path, factor: str, values: list[float], episodes: int,
-                    info_key: str | None = None, from_step: int = 0) -> Response:
-    """The newest checkpoint of `run_dir` with `factor` held at each of `values`."""
+                    info_key: str | None = None, from_step: int = 0,
+                    told: float | None = None) -> Response:
+    """The newest checkpoint of `run_dir` with `factor` held at each of `values` (and, for an
+    Oracle run with `told`, read as `told` in its θ input)."""
     trainer, _ = restore_trainer(run_dir, device="cpu")
     try:
         env = trainer.eval_env.unwrapped
@@ -72,30 +80,39 @@ def factor_response(run_dir: Path, factor: str, values: list[float], episodes: i
         if factor not in trainer.spec.theta_names:
             raise RunDirError(f"{run_dir}: {trainer.config.task} has no factor {factor!r}; its "
                               f"factors are {', '.join(trainer.spec.theta_names)}")
+        if told is not None and trainer.config.method != "oracle":
+            raise RunDirError(f"{run_dir} is a {trainer.config.method} run; --told sets the "
+                              "Oracle's θ input: pass oracle runs only")
+        told_index = trainer.spec.theta_names.index(factor)
         returns: dict[float, float] = {}
         info_means: dict[float, float] = {}
         for value in values:
             env.hold_factors({factor: value})
             trainer.eval_perception.reset()
-            totals, readings = zip(*(_episode(trainer, info_key, from_step)
+            totals, readings = zip(*(_episode(trainer, info_key, from_step, told_index, told)
                                      for _ in range(episodes)), strict=True)
             returns[value] = float(np.mean(totals))
             if info_key is not None:
                 info_means[value] = float(np.mean(readings))
-        return Response(run_dir.name, trainer.config.method, returns, info_means)
+        return Response(run_dir.name, trainer.config.method, told, returns, info_means)
     finally:
         trainer.close()
 
 
-def _episode(trainer: Trainer, info_key: str | None, from_step: int) -> tuple[float, float]:
-    """One evaluation episode: its return and the mean of `info[info_key]` from `from_step`."""
+def _episode(trainer: Trainer, info_key: str | None, from_step: int, told_index: int,
+             told: float | None) -> tuple[float, float]:
+    """One evaluation episode: its return and the mean of `info[info_key]` from `from_step`;
+    with `told`, the policy's true θ reads `told` at `told_index`."""
     env, spec, perception = trainer.eval_env, trainer.spec, trainer.eval_perception
     assert isinstance(env.action_space, gym.spaces.Box)
     obs, info = env.reset()
     percept = perception.observe(obs, np.zeros(spec.action_dim), 0.0, True, True)
     total, readings, done = 0.0, [], False
     while not done:
-        action = trainer.policy_action(percept, theta_vector(spec, info))
+        theta = theta_vector(spec, info)
+        if told is not None:
+            theta[told_index] = told
+        action = trainer.policy_action(percept, theta)
         obs, reward, terminated, truncated, info = env.step(to_env_action(action,
                                                                           env.action_space))
         if info_key is not None:
@@ -123,8 +140,10 @@ def table(responses: list[Response], values: list[float], info_key: str | None) 
         return " ".join(out)
 
     width = max(len(r.run) for r in responses)
-    head = "return" + (f" / {info_key}" if info_key else "")
-    lines = [f"{head}, per held value", f"{'':{width}} " + " ".join(
+    head = "return" + (f" / {info_key}" if info_key else "") + ", per held value"
+    if responses[0].told is not None:
+        head += f", the Oracle's θ input set to {responses[0].told:g}"
+    lines = [head, f"{'':{width}} " + " ".join(
         f"{value:>15g}" for value in values)]
     lines += [f"{r.run:{width}} {cells([r.returns], [r.info])}" for r in responses]
     methods: dict[str, list[Response]] = defaultdict(list)
@@ -149,17 +168,23 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--info", dest="info_key", help="info key to average, e.g. x_velocity")
     parser.add_argument("--from-step", type=int, default=0,
                         help="average --info over each episode's steps from this 0-based index on")
+    parser.add_argument("--told", type=float, nargs="+",
+                        help="Oracle runs only: values their θ input reads the factor as, each "
+                             "against every held value (a table per value)")
     args = parser.parse_args(argv)
     if args.episodes < 1 or args.from_step < 0:
         parser.error("--episodes must be >= 1 and --from-step >= 0")
+    tables = []
     try:
-        responses = [factor_response(run, args.factor, args.values, args.episodes,
-                                     args.info_key, args.from_step)
-                     for run in run_dirs(args.runs)]
+        runs = run_dirs(args.runs)
+        for told in args.told or [None]:
+            responses = [factor_response(run, args.factor, args.values, args.episodes,
+                                         args.info_key, args.from_step, told) for run in runs]
+            tables.append(table(responses, args.values, args.info_key))
     except (RunDirError, NoCheckpoint) as error:
         print(f"pixel_fans.bench.factor_response: error: {error}", file=sys.stderr)
         return 2
-    print(table(responses, args.values, args.info_key))
+    print("\n\n".join(tables))
     return 0
 
 
