@@ -4,7 +4,9 @@ Trains every method for every seed (each run a `python -m pixel_fans.train` proc
 at a time, one torch thread each) and prints the mean and standard deviation over seeds of the
 final evaluation return, each method's lead over SAC with the standard error of that difference
 (whether a gap stands out of the spread between seeds), and (when both run) the score normalised
-between SAC (0) and the Oracle (1). `--methods fans` with flags after `--` measures a FANS-RL
+between SAC (0) and the Oracle (1); then the same for the mean return over every evaluation of a
+run (its learning curve's area over its length: how fast a method gets there, not only where it
+ends). `--methods fans` with flags after `--` measures a FANS-RL
 variant alone. Each run keeps its run dir (metrics, checkpoints, graph) under --out; running the
 script again resumes a run dir that holds a checkpoint and reads a finished one, and with a larger
 --steps trains the finished runs on (`train --resume --total-steps`).
@@ -34,6 +36,17 @@ def final_return(run_dir: Path) -> float | None:
     lines = metrics.read_text().splitlines() if metrics.exists() else []
     last = json.loads(lines[-1]) if lines else {}
     return float(last["final/return"]) if "final/return" in last else None
+
+
+def mean_eval_return(run_dir: Path) -> float:
+    """The mean `eval/return` over the run's evaluations, one per step (a run trained on keeps
+    its earlier evaluations)."""
+    by_step: dict[int, float] = {}
+    for line in (run_dir / "metrics.jsonl").read_text().splitlines():
+        row = json.loads(line)
+        if "eval/return" in row:
+            by_step[int(row["step"])] = float(row["eval/return"])
+    return statistics.mean(by_step.values())
 
 
 def train_run(run_dir: Path, command: list[str], steps: int) -> tuple[float, bool]:
@@ -93,9 +106,35 @@ def run_jobs(
     return {job: value for job, (value, _) in outcomes.items()}, note
 
 
+def run_dir_of(job: tuple[str, int], args: argparse.Namespace) -> Path:
+    method, seed = job
+    return Path(args.out) / f"{args.task}-{method}-{seed}"
+
+
+def method_rows(measure: str, per_seed: dict[str, list[float]]) -> list[str]:
+    """A header and a row per method: mean and std over seeds of `measure`, the lead over SAC
+    ± its standard error, the score normalised between SAC and the Oracle, every seed's value."""
+    means = {m: statistics.mean(values) for m, values in per_seed.items()}
+    lines = [f"{'method':8} {measure:>14} {'± std':>8} {'vs sac ± s.e.':>15} "
+             f"{'normalised':>11}  per seed"]
+    span = means["oracle"] - means["sac"] if {"sac", "oracle"} <= set(means) else 0.0
+    for method, values in per_seed.items():
+        spread = statistics.stdev(values) if len(values) > 1 else 0.0
+        versus = ""
+        if method != "sac" and "sac" in per_seed:
+            lead, error = lead_over(values, per_seed["sac"])
+            versus = f"{lead:+.1f} ± {error:.1f}"
+        # + 0.0: SAC's own score over a negative span would print as -0.00
+        normalised = (means[method] - means["sac"]) / span + 0.0 if span else nan
+        shown = " ".join(f"{v:.1f}" for v in values)
+        lines.append(f"{method:8} {means[method]:14.1f} {spread:8.1f} {versus:>15} "
+                     f"{normalised:11.2f}  {shown}")
+    return lines
+
+
 def train(job: tuple[str, int], args: argparse.Namespace) -> tuple[float, bool]:
     method, seed = job
-    run_dir = Path(args.out) / f"{args.task}-{method}-{seed}"
+    run_dir = run_dir_of(job, args)
     return train_run(run_dir, [
         sys.executable, "-m", "pixel_fans.train", "--task", args.task, "--symbolic",
         "--method", method, "--seed", str(seed), "--preset", args.preset,
@@ -123,27 +162,17 @@ def main() -> None:
     jobs = [(method, seed) for method in methods for seed in range(args.seeds)]
     results, timing = run_jobs(jobs, lambda job: train(job, args), args.workers, args.out)
     per_seed = {m: [results[(m, s)] for s in range(args.seeds)] for m in methods}
-    means = {m: statistics.mean(values) for m, values in per_seed.items()}
+    curves = {m: [mean_eval_return(run_dir_of((m, s), args)) for s in range(args.seeds)]
+              for m in methods}
     flags = f" {' '.join(args.extra)}," if args.extra else ""
     print(f"{args.task},{flags} {args.seeds} seeds × {args.steps} policy steps "
           f"(preset {args.preset}), {timing}")
-    print(f"{'method':8} {'final return':>14} {'± std':>8} {'vs sac ± s.e.':>15} "
-          f"{'normalised':>11}  per seed")
-    span = means["oracle"] - means["sac"] if {"sac", "oracle"} <= set(means) else 0.0
-    for method, values in per_seed.items():
-        spread = statistics.stdev(values) if len(values) > 1 else 0.0
-        versus = ""
-        if method != "sac" and "sac" in per_seed:
-            lead, error = lead_over(values, per_seed["sac"])
-            versus = f"{lead:+.1f} ± {error:.1f}"
-        # + 0.0: SAC's own score over a negative span would print as -0.00
-        normalised = (means[method] - means["sac"]) / span + 0.0 if span else nan
-        shown = " ".join(f"{v:.1f}" for v in values)
-        print(f"{method:8} {means[method]:14.1f} {spread:8.1f} {versus:>15} "
-              f"{normalised:11.2f}  {shown}")
+    print("\n".join(method_rows("final return", per_seed)))
+    print("\n".join(method_rows("mean of evals", curves)))
     summary = {"task": args.task, "steps": args.steps, "seeds": args.seeds,
                "preset": args.preset, "extra": args.extra,
-               "results": {f"{m}-{s}": v for (m, s), v in results.items()}}
+               "results": {f"{m}-{s}": v for (m, s), v in results.items()},
+               "mean_eval_returns": {f"{m}-{s}": curves[m][s] for m, s in jobs}}
     (Path(args.out) / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
 
 
