@@ -6,10 +6,10 @@ final evaluation return, each method's lead over SAC with the standard error of 
 (whether a gap stands out of the spread between seeds), and (when both run) the score normalised
 between SAC (0) and the Oracle (1); then the same for the mean return over every evaluation of a
 run (its learning curve's area over its length: how fast a method gets there, not only where it
-ends). `--methods fans` with flags after `--` measures a FANS-RL
-variant alone. Each run keeps its run dir (metrics, checkpoints, graph) under --out; running the
-script again resumes a run dir that holds a checkpoint and reads a finished one, and with a larger
---steps trains the finished runs on (`train --resume --total-steps`).
+ends). `--methods fans` with flags after `--` measures a FANS-RL variant alone. Each run keeps
+its run dir (metrics, checkpoints, graph) under --out; running the script again resumes a run
+dir that holds a checkpoint and reads a finished one, and with a larger --steps trains the
+finished runs on (`train --resume --total-steps`).
 """
 
 from __future__ import annotations
