@@ -85,6 +85,14 @@ def test_target_speed_enters_the_reward() -> None:
     assert reward == pytest.approx(-abs(info["x_velocity"] - info["theta"]["target_speed"]))
 
 
+def test_info_reports_the_torso_pitch_of_the_state() -> None:
+    env, _ = make_env("half_cheetah_wind_aep", seed=0)
+    env.reset()
+    for _ in range(5):
+        obs, _, _, _, info = env.step(np.ones(6))
+    assert info["torso_pitch"] == pytest.approx(float(obs[1])) and info["torso_pitch"] != 0.0
+
+
 def test_wind_moves_the_cheetah() -> None:
     def displacement(task: str) -> tuple[float, np.ndarray]:
         env, _ = make_env(task, seed=1)

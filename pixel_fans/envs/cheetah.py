@@ -22,6 +22,8 @@ Changes:
 - target speed (θ^r `target_speed`).
 
 Symbolic state (17 dims, as HalfCheetah-v5): qpos without the x position, then qvel.
+`info` has `x_velocity` and `torso_pitch` (rad, the state's dim 1; |pitch| > π/2: on its back,
+the cheetah's well-known trap), e.g. for `bench.factor_response --info`.
 Pixels: the model's `track` camera, which follows the torso.
 """
 
@@ -164,8 +166,8 @@ class HalfCheetahTask(NonStationaryEnv):
         mujoco.mj_step(self.model, self.data, nstep=FRAME_SKIP)
         velocity = (float(self.data.qpos[0]) - x_before) / (self.model.opt.timestep * FRAME_SKIP)
         reward = -abs(velocity - self.target_speed) - CONTROL_COST * float(np.sum(action**2))
-        return reward, {"x_velocity": velocity, "target_speed": self.target_speed,
-                        "applied_action": action}
+        return reward, {"x_velocity": velocity, "torso_pitch": float(self.data.qpos[2]),
+                        "target_speed": self.target_speed, "applied_action": action}
 
     def _state(self) -> np.ndarray:
         return np.concatenate([self.data.qpos[1:], self.data.qvel])
