@@ -3,18 +3,9 @@
 from pathlib import Path
 
 import pytest
+from run_helpers import debug_run
 
 from pixel_fans.bench.factor_response import factor_response, main
-from pixel_fans.config import TrainConfig, preset_defaults
-from pixel_fans.trainer import run
-
-
-def debug_run(folder: Path, method: str) -> Path:
-    values = preset_defaults("debug")
-    values.update(task="half_cheetah_wind_aep", pixels=False, method=method, no_rerun=True,
-                  run_dir=str(folder / f"cheetah-{method}"))
-    run(TrainConfig(**values))
-    return folder / f"cheetah-{method}"
 
 
 def test_held_wind_reaches_every_method(tmp_path: Path, capsys: pytest.CaptureFixture[str]

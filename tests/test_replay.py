@@ -120,6 +120,15 @@ def test_transitions_rebuild_the_envs_stacks_across_boundaries_and_wrap(cheetah_
     assert first and all((batch["obs"][b] == batch["obs"][b][:1]).all() for b in first)
 
 
+def test_stored_arrays_come_oldest_first_across_the_wrap(cheetah_buffer) -> None:
+    buffer, record = cheetah_buffer
+    oldest = kept(buffer).start
+    np.testing.assert_array_equal(buffer.stored("theta_s"), np.stack(record.theta_s[oldest:]))
+    np.testing.assert_array_equal(buffer.stored("theta_true"), np.stack(record.theta[oldest:]))
+    with pytest.raises(ValueError, match="stores no 'theta_r'"):
+        buffer.stored("theta_r")
+
+
 def test_sequences_stay_behind_the_write_head_and_match_the_env(cheetah_buffer) -> None:
     buffer, record = cheetah_buffer
     batch = buffer.sample_sequences(400, 10, np.random.default_rng(2))

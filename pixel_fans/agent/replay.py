@@ -301,6 +301,13 @@ class ReplayBuffer:
             batch[key] = arrays[key][physical]
         return batch
 
+    def stored(self, key: str) -> np.ndarray:
+        """`(len(self), ...)` the array `key` (e.g. theta_s, theta_true) of every kept slot,
+        oldest first: what sampling draws from, in the order it was written."""
+        if key not in self._arrays:
+            raise ValueError(f"the replay stores no {key!r}; it stores {', '.join(self._arrays)}")
+        return self._arrays[key][self._physical(np.arange(self._size))]
+
     # --- size and checkpoints --------------------------------------------------------------
 
     def __len__(self) -> int:

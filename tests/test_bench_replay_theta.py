@@ -1,0 +1,36 @@
+"""`pixel_fans.bench.replay_theta` on debug Half-Cheetah runs: the θ stored in a real replay."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from run_helpers import debug_run
+
+from pixel_fans.bench.replay_theta import main, replay_correlations
+
+
+def test_replay_theta_scores_fans_runs_and_refuses_the_rest(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    runs = tmp_path / "runs"
+    for method in ("fans", "sac"):
+        debug_run(runs, method)
+    capsys.readouterr()  # the training runs' own output
+
+    scores = replay_correlations(runs / "cheetah-fans", bins=3)
+    assert set(scores) == {("theta_s0", "wind"), ("theta_r0", "wind")}  # the debug θ dims
+    assert all(len(rs) == 3 for rs in scores.values())
+    values = np.array(list(scores.values()))
+    assert np.all((np.abs(values) <= 1) | np.isnan(values)) and not np.isnan(values).all()
+
+    assert main([str(runs), "--bins", "3"]) == 0  # the folder's SAC run is skipped
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("Pearson r of the replay's inferred θ")
+    assert [line.split()[:4] for line in lines[1:]] == [
+        ["cheetah-fans", "theta_s0", "~", "wind"], ["cheetah-fans", "theta_r0", "~", "wind"]]
+
+    assert main([str(runs / "cheetah-sac")]) == 2
+    assert "no FANS-RL run" in capsys.readouterr().err
+    assert main([str(runs / "cheetah-fans"), "--bins", "1000"]) == 2
+    error = capsys.readouterr().err.strip()
+    assert error.startswith("pixel_fans.bench.replay_theta: error:") and "lower --bins" in error
+    assert "\n" not in error
