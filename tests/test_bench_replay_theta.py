@@ -7,6 +7,7 @@ import pytest
 from run_helpers import debug_run
 
 from pixel_fans.bench.replay_theta import main, replay_correlations
+from pixel_fans.checkpoint import load_latest
 
 
 def test_replay_theta_scores_fans_runs_and_refuses_the_rest(
@@ -19,8 +20,12 @@ def test_replay_theta_scores_fans_runs_and_refuses_the_rest(
     scores = replay_correlations(runs / "cheetah-fans", bins=3)
     assert set(scores) == {("theta_s0", "wind"), ("theta_r0", "wind")}  # the debug θ dims
     assert all(len(rs) == 3 for rs in scores.values())
-    values = np.array(list(scores.values()))
-    assert np.all((np.abs(values) <= 1) | np.isnan(values)) and not np.isnan(values).all()
+    # One slice: the r of the checkpoint's own arrays (unwrapped: the debug replay is not full).
+    replay = load_latest(runs / "cheetah-fans")[0]["replay"]["arrays"]
+    for name, key in (("theta_s0", "theta_s"), ("theta_r0", "theta_r")):
+        expected = np.corrcoef(replay[key][:, 0].double(), replay["theta_true"][:, 0].double())
+        assert replay_correlations(runs / "cheetah-fans", bins=1)[(name, "wind")] == (
+            pytest.approx([expected[0, 1]]))
 
     assert main([str(runs), "--bins", "3"]) == 0  # the folder's SAC run is skipped
     lines = capsys.readouterr().out.splitlines()
