@@ -8,6 +8,7 @@ from run_helpers import debug_run
 
 from pixel_fans.bench.replay_theta import main, replay_correlations
 from pixel_fans.checkpoint import load_latest
+from pixel_fans.trained_run import RunDirError
 
 
 def test_replay_theta_scores_fans_runs_and_refuses_the_rest(
@@ -33,6 +34,8 @@ def test_replay_theta_scores_fans_runs_and_refuses_the_rest(
     assert [line.split()[:4] for line in lines[1:]] == [
         ["cheetah-fans", "theta_s0", "~", "wind"], ["cheetah-fans", "theta_r0", "~", "wind"]]
 
+    with pytest.raises(RunDirError, match="sac run: only FANS-RL infers θ"):
+        replay_correlations(runs / "cheetah-sac", bins=3)
     assert main([str(runs / "cheetah-sac")]) == 2
     assert "no FANS-RL run" in capsys.readouterr().err
     assert main([str(runs / "cheetah-fans"), "--bins", "1000"]) == 2

@@ -25,11 +25,11 @@ from pixel_fans.trained_run import RunDirError, load_config, restore_trainer
 def replay_correlations(run_dir: Path, bins: int) -> dict[tuple[str, str], list[float]]:
     """`{(inferred dimension, true factor): [r per slice, oldest first]}` for a FANS-RL run;
     dimensions are named theta_s0, theta_r0, ..., as in graph.json (nan: a constant slice)."""
+    method = load_config(run_dir).method
+    if method != "fans":  # refused before the whole run is rebuilt
+        raise RunDirError(f"{run_dir} is a {method} run: only FANS-RL infers θ; pass fans runs")
     trainer, _ = restore_trainer(run_dir, device="cpu")
     try:
-        if trainer.config.method != "fans":
-            raise RunDirError(f"{run_dir} is a {trainer.config.method} run: only FANS-RL "
-                              "infers θ; pass fans runs")
         truths = trainer.replay.stored("theta_true")
         if len(truths) < 2 * bins:
             raise RunDirError(f"{run_dir}'s replay holds {len(truths)} steps, too few for "
