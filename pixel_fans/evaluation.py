@@ -104,3 +104,11 @@ def theta_correlations(spec: EnvSpec, inferred: np.ndarray, truths: np.ndarray
         r = np.corrcoef(np.column_stack([truth, varying]), rowvar=False)[0, 1:]
         result[f"eval/theta_corr/{name}"] = float(np.max(np.abs(r)))
     return result
+
+
+def pearson(x: np.ndarray, y: np.ndarray) -> float:
+    """Pearson r of two 1-D samples (nan when either is constant)."""
+    x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
+    if np.ptp(x) == 0 or np.ptp(y) == 0:
+        return float("nan")
+    return float(np.corrcoef(x, y)[0, 1])

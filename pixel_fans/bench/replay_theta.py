@@ -19,6 +19,7 @@ import numpy as np
 
 from pixel_fans.bench.factor_response import run_dirs
 from pixel_fans.checkpoint import NoCheckpoint
+from pixel_fans.evaluation import pearson
 from pixel_fans.trained_run import RunDirError, load_config, restore_trainer
 
 
@@ -40,17 +41,10 @@ def replay_correlations(run_dir: Path, bins: int) -> dict[tuple[str, str], list[
         result = {}
         for name, column in inferred.items():
             for index, factor in enumerate(trainer.spec.theta_names):
-                result[(name, factor)] = [_pearson(column[s], truths[s, index]) for s in slices]
+                result[(name, factor)] = [pearson(column[s], truths[s, index]) for s in slices]
         return result
     finally:
         trainer.close()
-
-
-def _pearson(x: np.ndarray, y: np.ndarray) -> float:
-    x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
-    if np.ptp(x) == 0 or np.ptp(y) == 0:
-        return float("nan")
-    return float(np.corrcoef(x, y)[0, 1])
 
 
 def main(argv: list[str] | None = None) -> int:

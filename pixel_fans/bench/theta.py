@@ -7,7 +7,8 @@ the same preset and flags, then reads the θ the fitted model infers for every i
 |Pearson r| of an inferred θ dimension with it (`eval/theta_corr`'s measure): over all steps, over
 episode means, and at given steps within the episode. Step 0 is the change point of an
 across-episode factor, where θ comes from the CF dynamics prior p(θ_m | θ_{m-1}) alone; later
-steps add that episode's evidence.
+steps add that episode's evidence. A last line per factor gives each θ dimension's own signed r
+over all steps, which says whether θ^s or θ^r carries it.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import numpy as np
 import torch
 
 from pixel_fans.config import TrainConfig, preset_defaults
-from pixel_fans.evaluation import theta_correlations
+from pixel_fans.evaluation import pearson, theta_correlations
 from pixel_fans.seeding import seed_everything
 from pixel_fans.trainer import Trainer
 
@@ -60,6 +61,7 @@ def report(config: TrainConfig, steps: tuple[int, ...]) -> dict[str, dict[str, f
     for k in steps:
         parts[f"step {k}"] = theta_correlations(spec, inferred[position == k],
                                                 truths[position == k])
+    names = [f"{key}{i}" for key in ("theta_s", "theta_r") for i in range(arrays[key].shape[1])]
     print(f"{config.task}: {config.init_episodes} random episodes, {config.init_updates} model "
           f"updates on sequences of {config.sequence_length} (batch {config.model_batch}), seed "
           f"{config.seed}: {seconds:.0f} s; θ^min {model.graph().to_json()['theta_min']}")
@@ -69,6 +71,10 @@ def report(config: TrainConfig, steps: tuple[int, ...]) -> dict[str, dict[str, f
         table[name] = {part: values[key] for part, values in parts.items() if key in values}
         shown = "  ".join(f"{part} {value:.2f}" for part, value in table[name].items())
         print(f"  |r| {name}: {shown}")
+        truth = truths[:, spec.theta_names.index(name)]
+        signed = (f"{dim} {pearson(column, truth):+.2f}"
+                  for dim, column in zip(names, inferred.T, strict=True))
+        print("      by dimension, all steps: " + "  ".join(signed))
     return table
 
 
@@ -79,6 +85,7 @@ def main() -> None:
     parser.add_argument("--preset", default="cpu", choices=("debug", "cpu", "paper"),
                         help="the training preset whose initialisation is measured")
     parser.add_argument("--seed", type=int, default=0, help="seed of the run")
+    parser.add_argument("--task-options", help="KEY=VALUE[,KEY=VALUE...], as train's")
     parser.add_argument("--init-episodes", type=int, help="random episodes (default: preset's)")
     parser.add_argument("--init-updates", type=int, help="model updates (default: preset's)")
     parser.add_argument("--sequence-length", type=int,
@@ -94,7 +101,7 @@ def main() -> None:
     torch.set_num_threads(1)
     with tempfile.TemporaryDirectory(prefix="pixel_fans_theta_") as folder:
         values.update(task=args.task, pixels=False, method="fans", seed=args.seed,
-                      no_rerun=True, run_dir=folder)
+                      task_options=args.task_options, no_rerun=True, run_dir=folder)
         report(TrainConfig(**values), tuple(args.steps))
 
 
