@@ -75,6 +75,11 @@ class TrainConfig:
     """Policy steps with random actions before SAC starts acting."""
     model_every: int = 1
     """Env steps between FN-VAE updates during policy learning (Alg. A2: every step)."""
+    refresh_theta_every: int = 0
+    """Policy steps between re-inferring the θ^s and θ^r of every replay slot (and pixel latent
+    states) with the current FN-VAE, at the next episode end (0: never; Alg. A2 stores them once,
+    when acting). A departure: it keeps what the critic's θ inputs mean in step with the model as
+    it trains on (docs/paper_map.md, departure 17). FANS-RL only: the baselines store no θ."""
     sequence_length: int = 10
     """Length k of the sequences the FN-VAE trains on."""
     model_batch: int = 32

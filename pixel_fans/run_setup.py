@@ -64,7 +64,7 @@ def check_values(config: TrainConfig, pixels: bool) -> None:
             flag = "--" + name.replace("_", "-")
             raise UsageError(f"{flag} must be a positive number, got {value}")
     for name in ("start_steps", "eval_every", "threads", "sparsity_weight",
-                 "mask_warmup_updates", "critic_grad_clip", "input_clip"):
+                 "mask_warmup_updates", "critic_grad_clip", "input_clip", "refresh_theta_every"):
         if getattr(config, name) < 0:
             raise UsageError(f"--{name.replace('_', '-')} must be >= 0")
     if config.mask_warmup_updates and config.mask_warmup_updates >= config.init_updates:

@@ -304,6 +304,10 @@ class Trainer:
             obs, info, percept, change = next_obs, next_info, next_percept, next_change
             first = False
             if done:
+                every = config.refresh_theta_every
+                if self.uses_model and every and (
+                        (self.policy_steps - length) // every < self.policy_steps // every):
+                    self.refresh_replay_theta()
                 self._end_episode(episode_return, episode_success, length, next_info)
                 episode_return, episode_success, length = 0.0, False, 0
                 if self.policy_steps >= self.next_eval:
@@ -328,6 +332,29 @@ class Trainer:
                 raise RunInterrupted(
                     f"{name}: checkpoint written at step {self.step}; continue with "
                     f"--resume {self.run_dir}", EXIT_CODES[stop.signal])
+
+    def refresh_replay_theta(self) -> None:
+        """`refresh_theta_every`: the θ^s, θ^r (and pixel latent states) of every kept replay
+        slot re-inferred by the current FN-VAE, oldest episode first, as `_fill_replay` infers the
+        initial ones. Slots before the oldest kept episode start keep what they hold."""
+        replay, spec = self.replay, self.spec
+        perception = Perception(self.model, spec, self.device)  # a θ chain of its own
+        step, change = replay.stored("step"), replay.stored("change_point")
+        action, reward = replay.stored("action"), replay.stored("reward")
+        keys = ("theta_s", "theta_r", "latent_state") if spec.pixels else ("theta_s", "theta_r")
+        values = {key: replay.stored(key) for key in keys}
+        starts = np.flatnonzero(step == 0)
+        for slot in range(int(starts[0]) if starts.size else len(replay), len(replay)):
+            first = bool(step[slot] == 0)
+            percept = perception.observe(
+                replay.observation(slot),
+                np.zeros(spec.action_dim, np.float32) if first else action[slot - 1],
+                0.0 if first else float(reward[slot - 1]), first, bool(change[slot]))
+            values["theta_s"][slot], values["theta_r"][slot] = percept.theta_s, percept.theta_r
+            if spec.pixels:
+                values["latent_state"][slot] = percept.state
+        for key, array in values.items():
+            replay.overwrite(key, array)
 
     def _end_episode(self, episode_return: float, success: bool, length: int,
                      info: dict) -> None:

@@ -129,6 +129,26 @@ def test_stored_arrays_come_oldest_first_across_the_wrap(cheetah_buffer) -> None
         buffer.stored("theta_r")
 
 
+def test_overwrite_replaces_an_array_oldest_first_and_observation_rebuilds_stacks(
+        cheetah_buffer) -> None:
+    buffer, record = cheetah_buffer
+    copy = _round_trip(buffer)  # the module's buffer stays as recorded
+    oldest = kept(copy).start
+    values = np.arange(2 * len(copy), dtype=np.float32).reshape(-1, 2)
+    copy.overwrite("theta_s", values)
+    np.testing.assert_array_equal(copy.stored("theta_s"), values)
+    batch = copy.sample_sequences(50, 5, np.random.default_rng(3))
+    np.testing.assert_array_equal(batch["theta_s"], values[batch["index"] - oldest])
+    with pytest.raises(ValueError, match="expected"):
+        copy.overwrite("theta_s", values[1:])
+    with pytest.raises(ValueError, match="not an overwritable"):
+        copy.overwrite("obs", copy.stored("obs"))
+    for logical in (0, 1, 60, len(copy) - 1):
+        if logical >= min(record.step[oldest + logical], K - 1):  # its stack is still kept
+            np.testing.assert_array_equal(copy.observation(logical),
+                                          record.obs[oldest + logical])
+
+
 def test_sequences_stay_behind_the_write_head_and_match_the_env(cheetah_buffer) -> None:
     buffer, record = cheetah_buffer
     batch = buffer.sample_sequences(400, 10, np.random.default_rng(2))

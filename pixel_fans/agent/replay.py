@@ -308,6 +308,21 @@ class ReplayBuffer:
             raise ValueError(f"the replay stores no {key!r}; it stores {', '.join(self._arrays)}")
         return self._arrays[key][self._physical(np.arange(self._size))]
 
+    def overwrite(self, key: str, values: np.ndarray) -> None:
+        """Replace the array `key` of every kept slot, oldest first (the inverse of `stored`)."""
+        if key not in self._arrays or key in ("obs", "step"):
+            raise ValueError(f"{key!r} is not an overwritable array of this replay")
+        values = np.asarray(values, self._arrays[key].dtype)
+        expected = (self._size, *self._arrays[key].shape[1:])
+        if values.shape != expected:
+            raise ValueError(f"{key} values have shape {values.shape}, expected {expected}")
+        self._arrays[key][self._physical(np.arange(self._size))] = values
+
+    def observation(self, logical: int) -> np.ndarray:
+        """The observation of kept slot `logical` (0 = oldest) as the env gave it: `(k, H, W, 3)`
+        (its stack, rebuilt) or `(d,)`."""
+        return self._stacked(np.asarray(logical))
+
     # --- size and checkpoints --------------------------------------------------------------
 
     def __len__(self) -> int:
