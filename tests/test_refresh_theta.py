@@ -1,29 +1,17 @@
 """`--refresh-theta-every`: the replay's θ re-inferred by the current FN-VAE (real debug runs)."""
 
-import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+from run_helpers import debug_config, metrics
 
 from pixel_fans.config import TrainConfig, preset_defaults
 from pixel_fans.seeding import seed_everything
 from pixel_fans.trainer import Trainer, run
 
 SYMBOLIC = "half_cheetah_wind_aep"
-
-
-def debug_config(tmp_path: Path, name: str = "run", **overrides: object) -> TrainConfig:
-    values = preset_defaults("debug")
-    values.update({"run_dir": str(tmp_path / name), "no_rerun": True, **overrides})
-    return TrainConfig(**values)
-
-
-def metrics(run_dir: Path) -> list[dict]:
-    """metrics.jsonl's rows without the timings."""
-    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
-    return [{k: v for k, v in row.items() if not k.startswith("perf/")} for row in rows]
 
 
 @pytest.mark.parametrize("task, pixels", [(SYMBOLIC, False), ("sawyer_peg", True)])

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from run_helpers import debug_config, metrics
 
 from pixel_fans.config import TrainConfig, preset_defaults
 from pixel_fans.model_training import model_config
@@ -14,17 +15,6 @@ from pixel_fans.trained_run import restore_trainer
 from pixel_fans.trainer import run
 
 SYMBOLIC = "half_cheetah_wind_aep"
-
-
-def debug_config(tmp_path: Path, name: str = "run", **overrides) -> TrainConfig:
-    values = preset_defaults("debug")
-    values.update({"run_dir": str(tmp_path / name), "no_rerun": True, **overrides})
-    return TrainConfig(**values)
-
-
-def metrics(run_dir: Path) -> list[dict]:
-    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
-    return [{k: v for k, v in row.items() if not k.startswith("perf/")} for row in rows]
 
 
 def test_pixel_sawyer_peg_writes_everything(tmp_path: Path) -> None:
