@@ -80,6 +80,10 @@ class TrainConfig:
     states) with the current FN-VAE, at the next episode end (0: never; Alg. A2 stores them once,
     when acting). A departure: it keeps what the critic's θ inputs mean in step with the model as
     it trains on (docs/paper_map.md, departure 17). FANS-RL only: the baselines store no θ."""
+    model_lr_decay: float = 1.0
+    """Factor on the FN-VAE's learning rates at each episode end of policy learning (1: constant).
+    D.4's "decay rate 0.99" does not say per what; 0.99 here is per episode, Alg. A2's outer
+    loop, so the model settles as the policy trains on it (docs/paper_map.md, departure 18)."""
     sequence_length: int = 10
     """Length k of the sequences the FN-VAE trains on."""
     model_batch: int = 32

@@ -56,6 +56,8 @@ class ModelUpdater:
     def __init__(self, model: FNVAE) -> None:
         self.model = model
         self.optimizer = torch.optim.Adam(model.param_groups())
+        for group in self.optimizer.param_groups:  # saved with the optimiser, so resumes keep it
+            group["initial_lr"] = group["lr"]
         self.updates = 0
         self.skipped_in_row = 0
         self.skipped_total = 0
@@ -83,6 +85,11 @@ class ModelUpdater:
         values = {f"loss/{name}": float(term.detach()) for name, term in output.terms.items()}
         values["loss/total"] = float(total.detach())
         return values
+
+    def scale_learning_rates(self, factor: float) -> None:
+        """Every group's learning rate ← its initial one × `factor` (a decay schedule)."""
+        for group in self.optimizer.param_groups:
+            group["lr"] = group["initial_lr"] * factor
 
     def state_dict(self) -> dict[str, object]:
         return {"model": self.model.state_dict(), "optimizer": self.optimizer.state_dict(),

@@ -70,6 +70,9 @@ def check_values(config: TrainConfig, pixels: bool) -> None:
     if config.mask_warmup_updates and config.mask_warmup_updates >= config.init_updates:
         raise UsageError(f"--mask-warmup-updates {config.mask_warmup_updates} leaves none of the "
                          f"{config.init_updates} --init-updates to learn the graph; lower it")
+    if not 0 < config.model_lr_decay <= 1:
+        raise UsageError(f"--model-lr-decay must be in (0, 1], got {config.model_lr_decay} "
+                         "(1: a constant learning rate)")
     if config.frame_stack < 1:
         raise UsageError(f"--frame-stack must be at least 1, got {config.frame_stack}")
     if pixels:

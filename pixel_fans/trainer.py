@@ -309,6 +309,9 @@ class Trainer:
                         (self.policy_steps - length) // every < self.policy_steps // every):
                     self.refresh_replay_theta()
                 self._end_episode(episode_return, episode_success, length, next_info)
+                if self.updater is not None and config.model_lr_decay < 1:
+                    self.updater.scale_learning_rates(
+                        config.model_lr_decay ** (self.episodes - config.init_episodes))
                 episode_return, episode_success, length = 0.0, False, 0
                 if self.policy_steps >= self.next_eval:
                     self._evaluate()

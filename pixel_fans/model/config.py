@@ -108,8 +108,6 @@ class FNVAEConfig:
     """Adam learning rate of the networks (D.4's 0.1 is for plain SGD; see docs/paper_map.md)."""
     mask_learning_rate: float = 1e-2
     """Adam learning rate of the mask logits, so that pruning takes hundreds of updates."""
-    lr_decay: float = 0.99
-    """Multiplicative learning-rate decay per epoch of model updates (D.4)."""
     grad_clip_norm: float = 100.0
     """Global gradient-norm clip applied by the trainer."""
 
