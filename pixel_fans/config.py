@@ -98,6 +98,10 @@ class TrainConfig:
     deviations of the initialisation data (0: off). Random episodes span a narrow range that
     learned gaits leave by up to 40 (a tipped-over cheetah), where critics diverged unclipped
     (docs/paper_map.md, departure 16)."""
+    standardize_theta: bool = False
+    """Standardise FANS-RL's inferred θ for the policy as the states and the Oracle's true θ are:
+    with the mean and std of the θ the initial model infers for the initialisation episodes,
+    fixed after them, then clipped to ±input_clip (False: θ as the model gives it; departure 16)."""
     replay_size: int = 50_000
     """Replay capacity in env steps (D.4.2)."""
     latent_dim: int = 40

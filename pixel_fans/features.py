@@ -68,6 +68,8 @@ class PolicyInputs:
     """Standardisation of the true θ (the Oracle's extra input)."""
     input_clip: float
     """Standardised values are clipped to ±input_clip (0: not clipped)."""
+    inferred_norm: Standardizer | None = None
+    """Standardisation of FANS-RL's inferred [θ^s, θ^r] (`standardize_theta`); None: as given."""
 
     @property
     def input_dim(self) -> int:
@@ -79,8 +81,12 @@ class PolicyInputs:
         parts = [self._clipped(self.state_norm(state))[:, list(self.state_index)]]
         if self.method == "fans":
             assert theta_s is not None and theta_r is not None, "FANS inputs need inferred θ"
-            parts += [np.asarray(theta_s, np.float32)[:, list(self.theta_s_index)],
-                      np.asarray(theta_r, np.float32)[:, list(self.theta_r_index)]]
+            inferred = np.concatenate([theta_s, theta_r], axis=1).astype(np.float32)
+            if self.inferred_norm is not None:
+                inferred = self._clipped(self.inferred_norm(inferred))
+            theta_s_dim = np.asarray(theta_s).shape[1]
+            parts += [inferred[:, list(self.theta_s_index)],
+                      inferred[:, [theta_s_dim + i for i in self.theta_r_index]]]
         elif self.method == "oracle":
             parts.append(self._clipped(self.theta_norm(theta_true)))
         return np.concatenate(parts, axis=1).astype(np.float32)
@@ -95,7 +101,9 @@ class PolicyInputs:
                 "theta_s_index": list(self.theta_s_index),
                 "theta_r_index": list(self.theta_r_index),
                 "state_norm": self.state_norm.state_dict(),
-                "theta_norm": self.theta_norm.state_dict()}
+                "theta_norm": self.theta_norm.state_dict(),
+                "inferred_norm": (None if self.inferred_norm is None
+                                  else self.inferred_norm.state_dict())}
 
     @classmethod
     def from_state(cls, state: Mapping[str, object], input_clip: float) -> PolicyInputs:
@@ -106,7 +114,10 @@ class PolicyInputs:
             return tuple(int(v) for v in values)
 
         state_norm, theta_norm = state["state_norm"], state["theta_norm"]
+        inferred_norm = state.get("inferred_norm")  # absent from checkpoints saved before it
         assert isinstance(state_norm, Mapping) and isinstance(theta_norm, Mapping)
+        assert inferred_norm is None or isinstance(inferred_norm, Mapping)
         return cls(str(state["method"]), indices("state_index"), indices("theta_s_index"),
                    indices("theta_r_index"), Standardizer.from_state(state_norm),
-                   Standardizer.from_state(theta_norm), input_clip)
+                   Standardizer.from_state(theta_norm), input_clip,
+                   None if inferred_norm is None else Standardizer.from_state(inferred_norm))

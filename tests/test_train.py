@@ -6,13 +6,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 from run_helpers import debug_config, metrics
 
 from pixel_fans.config import TrainConfig, preset_defaults
+from pixel_fans.features import PolicyInputs
 from pixel_fans.model_training import model_config
+from pixel_fans.seeding import seed_everything
 from pixel_fans.train import main, parse_config
 from pixel_fans.trained_run import restore_trainer
-from pixel_fans.trainer import run
+from pixel_fans.trainer import Trainer, run
 
 SYMBOLIC = "half_cheetah_wind_aep"
 
@@ -94,6 +97,51 @@ def test_input_clip_bounds_the_policy_inputs_and_older_runs_stay_unclipped(tmp_p
     unclipped = inputs_far_out()
     assert np.allclose(unclipped[:-1], 50.0, rtol=1e-4) and np.isclose(unclipped[-1], -50.0,
                                                                        rtol=1e-4)
+
+
+def test_standardize_theta_gives_fans_the_initial_theta_at_unit_scale_and_resumes(
+        tmp_path: Path) -> None:
+    options = dict(task=SYMBOLIC, pixels=False, standardize_theta=True)
+    config = debug_config(tmp_path, "straight", **options)
+    seed_everything(config.seed)
+    (tmp_path / "initialised").mkdir()
+    trainer = Trainer(config, tmp_path / "initialised", torch.device("cpu"))
+    try:
+        trainer.initialise()  # the replay holds the initialisation episodes only
+        replay, inputs = trainer.replay, trainer.inputs
+        assert inputs is not None and inputs.inferred_norm is not None
+        theta_s, theta_r = replay.stored("theta_s"), replay.stored("theta_r")
+        given = inputs(replay.stored("obs"), theta_s, theta_r, replay.stored("theta_true"))
+        theta_columns = given[:, len(inputs.state_index):]
+        assert theta_columns.shape[1] == len(inputs.theta_s_index) + len(inputs.theta_r_index) > 0
+        np.testing.assert_allclose(theta_columns.mean(0), 0.0, atol=1e-4)
+        np.testing.assert_allclose(theta_columns.std(0), 1.0, atol=1e-3)
+    finally:
+        trainer.close()
+    run(config)
+    run(debug_config(tmp_path, "halves", **options), stop_after=50)
+    run(TrainConfig(**{**preset_defaults("debug"), "resume": str(tmp_path / "halves")}))
+    assert metrics(tmp_path / "halves") == metrics(tmp_path / "straight")
+    run(debug_config(tmp_path, "as_given", task=SYMBOLIC, pixels=False))
+    assert metrics(tmp_path / "as_given") != metrics(tmp_path / "straight")
+    assert not parse_config([]).standardize_theta
+
+
+def test_policy_inputs_saved_before_theta_standardisation_take_theta_as_given(
+        tmp_path: Path) -> None:
+    run(debug_config(tmp_path, task=SYMBOLIC, pixels=False, total_steps=60, eval_every=0))
+    trainer, _ = restore_trainer(tmp_path / "run", "cpu")
+    state = trainer.inputs.state_dict()
+    trainer.close()
+    assert state.pop("inferred_norm") is None
+    inputs = PolicyInputs.from_state(state, input_clip=10.0)
+    theta_s, theta_r = np.array([[40.0]]), np.array([[-40.0]])
+    given = inputs(inputs.state_norm.loc[None], theta_s, theta_r, np.zeros((1, 1)))
+    n = len(inputs.state_index)
+    expected = np.concatenate([theta_s[:, list(inputs.theta_s_index)],
+                               theta_r[:, list(inputs.theta_r_index)]], axis=1)[0]
+    assert expected.size > 0
+    np.testing.assert_array_equal(given[0, n:], expected)
 
 
 @pytest.mark.parametrize("switch", ["no_smoothness", "no_masks", "no_compact", "no_sparsity",
