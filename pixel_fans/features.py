@@ -12,6 +12,8 @@ the comparison the paper makes, without giving FANS a better image encoder. With
 FANS sees all of s and θ. States and true θ are standardised with statistics of the
 initialisation data (fixed after it, so that replayed inputs keep their meaning) and clipped to
 ±`input_clip` of them: random episodes cover a narrow band that learned gaits leave far behind.
+FANS-RL's inferred θ goes in as the model gives it, or (`standardize_theta`) standardised and
+clipped the same way, with the statistics of the θ the initial model infers for those episodes.
 """
 
 from __future__ import annotations
