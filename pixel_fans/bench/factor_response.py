@@ -66,6 +66,13 @@ def run_dirs(paths: list[Path]) -> list[Path]:
     return found
 
 
+def runs_parser(module: str, description: str | None, runs_help: str) -> argparse.ArgumentParser:
+    """The command line of a bench script over trained runs: `python -m MODULE RUNS...`."""
+    parser = argparse.ArgumentParser(prog=f"python -m {module}", description=description)
+    parser.add_argument("runs", nargs="+", type=Path, help=runs_help)
+    return parser
+
+
 def factor_response(run_dir: Path, factor: str, values: list[float], episodes: int,
                     info_key: str | None = None, from_step: int = 0,
                     told: float | None = None) -> Response:
@@ -157,10 +164,8 @@ def table(responses: list[Response], values: list[float], info_key: str | None) 
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m pixel_fans.bench.factor_response",
-                                     description=__doc__)
-    parser.add_argument("runs", nargs="+", type=Path,
-                        help="run directories, or folders of them (e.g. runs/learning)")
+    parser = runs_parser("pixel_fans.bench.factor_response", __doc__,
+                         "run directories, or folders of them (e.g. runs/learning)")
     parser.add_argument("--factor", required=True, help="true factor to hold, e.g. wind")
     parser.add_argument("--values", type=float, nargs="+", required=True,
                         help="values to hold it at")

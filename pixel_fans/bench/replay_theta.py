@@ -11,13 +11,12 @@ and θ^r carries a factor and whether its meaning drifted while the FN-VAE train
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from pixel_fans.bench.factor_response import run_dirs
+from pixel_fans.bench.factor_response import run_dirs, runs_parser
 from pixel_fans.checkpoint import NoCheckpoint
 from pixel_fans.evaluation import pearson
 from pixel_fans.trained_run import RunDirError, load_config, restore_trainer
@@ -48,11 +47,9 @@ def replay_correlations(run_dir: Path, bins: int) -> dict[tuple[str, str], list[
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m pixel_fans.bench.replay_theta",
-                                     description=__doc__)
-    parser.add_argument("runs", nargs="+", type=Path,
-                        help="FANS-RL run directories, or folders of them (their other runs are "
-                             "skipped)")
+    parser = runs_parser("pixel_fans.bench.replay_theta", __doc__,
+                         "FANS-RL run directories, or folders of them (their other runs are "
+                         "skipped)")
     parser.add_argument("--bins", type=int, default=5, help="slices of the replay, oldest first")
     args = parser.parse_args(argv)
     if args.bins < 1:

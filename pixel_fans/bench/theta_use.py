@@ -12,7 +12,6 @@ spread. SAC runs have no θ input and are skipped in a folder, refused when name
 
 from __future__ import annotations
 
-import argparse
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pixel_fans.bench.factor_response import run_dirs
+from pixel_fans.bench.factor_response import run_dirs, runs_parser
 from pixel_fans.checkpoint import NoCheckpoint
 from pixel_fans.trained_run import RunDirError, load_config, restore_trainer
 
@@ -72,11 +71,9 @@ def theta_use(run_dir: Path, samples: int, seed: int) -> ThetaUse:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m pixel_fans.bench.theta_use",
-                                     description=__doc__)
-    parser.add_argument("runs", nargs="+", type=Path,
-                        help="FANS-RL or Oracle run directories, or folders of them (their SAC "
-                             "runs are skipped)")
+    parser = runs_parser("pixel_fans.bench.theta_use", __doc__,
+                         "FANS-RL or Oracle run directories, or folders of them (their SAC "
+                         "runs are skipped)")
     parser.add_argument("--samples", type=int, default=4096,
                         help="replay transitions to evaluate (drawn with replacement)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the draw and the shuffle")
