@@ -161,7 +161,7 @@ class Trainer:
 
     def _fill_replay(self, episodes: list[list[tuple]]) -> None:
         """Put the initial episodes into replay with the θ the trained model infers for them."""
-        spec, states, truths, inferred = self.spec, [], [], []
+        spec, states, truths = self.spec, [], []
         self.perception.reset()
         for rows in episodes:
             previous_action, previous_reward = np.zeros(spec.action_dim, np.float32), 0.0
@@ -172,8 +172,6 @@ class Trainer:
                                                   change)
                 states.append(percept.state)
                 truths.append(theta_vector(spec, info))
-                if percept.theta_s is not None and percept.theta_r is not None:
-                    inferred.append(np.concatenate([percept.theta_s, percept.theta_r]))
                 stored = self._stored(percept, info, change)
                 if index == len(rows) - 1:
                     self.replay.add_final(obs, **stored)
@@ -181,7 +179,7 @@ class Trainer:
                     self.replay.add(obs, action, reward, is_first=first, terminated=terminated,
                                     truncated=truncated, **stored)
                 previous_action, previous_reward = action, reward
-        self.inputs = self._policy_inputs(np.stack(states), np.stack(truths), inferred)
+        self.inputs = self._policy_inputs(np.stack(states), np.stack(truths))
         self.sac = SAC(self.inputs.input_dim, spec.action_dim, self._sac_config(), self.device,
                        seed=derive_seed(self.config.seed, "sac"))
 
@@ -189,10 +187,9 @@ class Trainer:
         return SACConfig(batch_size=self.config.sac_batch,
                          critic_grad_clip=self.config.critic_grad_clip)
 
-    def _policy_inputs(self, states: np.ndarray, truths: np.ndarray,
-                       inferred: list[np.ndarray]) -> PolicyInputs:
+    def _policy_inputs(self, states: np.ndarray, truths: np.ndarray) -> PolicyInputs:
         """SAC's inputs, standardised with the initialisation episodes' states, true θ and (with
-        `standardize_theta`, FANS-RL) the θ inferred for them."""
+        `standardize_theta`, FANS-RL) the θ inferred for them, which the replay holds alone."""
         config, d = self.config, states.shape[1]
         state_index: tuple[int, ...] = tuple(range(d))
         theta_s_index: tuple[int, ...] = ()
@@ -206,8 +203,10 @@ class Trainer:
                 state_index = tuple(graph.s_min_indices) or state_index
                 theta_s_index = tuple(graph.theta_s_min_indices)
                 theta_r_index = tuple(graph.theta_r_min_indices)
-        inferred_norm = (Standardizer.fit(np.stack(inferred))
-                         if config.method == "fans" and config.standardize_theta else None)
+        inferred_norm = None
+        if config.method == "fans" and config.standardize_theta:
+            inferred_norm = Standardizer.fit(np.concatenate(
+                [self.replay.stored("theta_s"), self.replay.stored("theta_r")], axis=1))
         return PolicyInputs(config.method, state_index, theta_s_index, theta_r_index,
                             Standardizer.fit(states), Standardizer.fit(truths),
                             config.input_clip, inferred_norm)
