@@ -19,6 +19,7 @@ Device = Literal["auto", "cpu", "cuda"]
 Preset = Literal["debug", "cpu", "paper"]
 Smoothness = Literal["plain", "ma", "ema"]
 MaskGradient = Literal["straight_through", "contrast", "relaxed"]
+CriticTheta = Literal["acting", "held"]
 
 
 @dataclass(frozen=True)
@@ -102,6 +103,11 @@ class TrainConfig:
     """Standardise FANS-RL's inferred θ for the policy as the states and the Oracle's true θ are:
     with the mean and std of the θ the initial model infers for the initialisation episodes,
     fixed after them, then clipped to ±input_clip (False: θ as the model gives it; departure 16)."""
+    critic_theta: CriticTheta = "acting"
+    """The inferred θ FANS-RL's critics train on: acting (the θ each step was acted on with) or
+    held (for every step, the θ inferred at the last step of its change segment, Alg. A2's θ held
+    between change points, known only in hindsight; the actor keeps the θ it acts on: an
+    asymmetric actor-critic, docs/paper_map.md, departure 19). FANS-RL only."""
     replay_size: int = 50_000
     """Replay capacity in env steps (D.4.2)."""
     latent_dim: int = 40

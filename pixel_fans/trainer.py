@@ -230,14 +230,21 @@ class Trainer:
 
     def _sac_update(self) -> dict[str, float]:
         assert self.inputs is not None and self.sac is not None
-        batch = self.replay.sample_transitions(self.config.sac_batch, self.rng)
+        held = self.config.method == "fans" and self.config.critic_theta == "held"
+        batch = self.replay.sample_transitions(self.config.sac_batch, self.rng, held=held)
         key = "latent_state" if self.spec.pixels else "obs"
-        now = self.inputs(batch[key], batch.get("theta_s"), batch.get("theta_r"),
-                          batch["theta_true"])
-        nxt = self.inputs(batch[f"next_{key}"], batch.get("next_theta_s"),
-                          batch.get("next_theta_r"), batch["next_theta_true"])
-        values = self.sac.update(SACBatch(now, batch["action"], batch["reward"], nxt,
-                                          batch["terminated"]))
+
+        def inputs(prefix: str, theta: str) -> np.ndarray:
+            assert self.inputs is not None
+            return self.inputs(batch[f"{prefix}{key}"], batch.get(f"{prefix}{theta}theta_s"),
+                               batch.get(f"{prefix}{theta}theta_r"),
+                               batch[f"{prefix}theta_true"])
+
+        critic_now, critic_next = (inputs("", "held_"), inputs("next_", "held_")) if held else (
+            None, None)
+        values = self.sac.update(SACBatch(inputs("", ""), batch["action"], batch["reward"],
+                                          inputs("next_", ""), batch["terminated"],
+                                          critic_now, critic_next))
         self._check_skipped()
         return values
 

@@ -239,8 +239,22 @@ class ReplayBuffer:
         ok &= self._stack_ok(logical[:-1], step[:-1])
         return np.flatnonzero(ok)
 
+    def segment_ends(self) -> np.ndarray:
+        """`(len(self),)` logical position of the last kept slot of each slot's change segment.
+
+        A segment starts at a slot flagged `change_point` or at an episode start and runs up to
+        the next one; a segment still being written (the newest) ends at the newest slot for now.
+        Slots before the first start kept belong to the segment they continue.
+        """
+        physical = self._physical(np.arange(self._size))
+        starts = self._arrays["change_point"][physical] | (self._arrays["step"][physical] == 0)
+        if self._size:
+            starts[0] = True
+        last = np.flatnonzero(np.append(starts[1:], True))
+        return last[np.cumsum(starts) - 1]
+
     def sample_transitions(
-        self, batch_size: int, rng: np.random.Generator
+        self, batch_size: int, rng: np.random.Generator, held: bool = False
     ) -> dict[str, np.ndarray]:
         """`batch_size` transitions drawn uniformly (with replacement) from the complete ones.
 
@@ -249,6 +263,8 @@ class ReplayBuffer:
         (1 only for a true termination, for bootstrapping), theta_true / next_theta_true `(B, n)`
         and, when stored, theta_s / next_theta_s and theta_r / next_theta_r; index `(B,)` int64,
         the o_t slot's number in write order (0 = the first slot ever written), for logs and tests.
+        held: also held_theta_s / next_held_theta_s and held_theta_r / next_held_theta_r, the
+        inferred θ stored at the last slot of each step's change segment (`segment_ends`).
         """
         starts = self.transition_starts()
         if starts.size == 0:
@@ -271,6 +287,13 @@ class ReplayBuffer:
         }
         for key in self._thetas:
             batch[key], batch[f"next_{key}"] = arrays[key][now], arrays[key][nxt]
+        if held:
+            ends = self.segment_ends()
+            held_now, held_next = self._physical(ends[logical]), self._physical(ends[logical + 1])
+            for key in ("theta_s", "theta_r"):
+                if key in arrays:
+                    batch[f"held_{key}"] = arrays[key][held_now]
+                    batch[f"next_held_{key}"] = arrays[key][held_next]
         return batch
 
     def sample_sequences(
