@@ -14,6 +14,8 @@ initialisation data (fixed after it, so that replayed inputs keep their meaning)
 ±`input_clip` of them: random episodes cover a narrow band that learned gaits leave far behind.
 FANS-RL's inferred θ goes in as the model gives it, or (`standardize_theta`) standardised and
 clipped the same way, with the statistics of the θ the initial model infers for those episodes.
+With `critic_theta="held"` FANS-RL's critics get inputs built the same way from the θ held over
+each step's change segment (docs/paper_map.md, departure 19).
 """
 
 from __future__ import annotations

@@ -1,8 +1,10 @@
 """Soft actor-critic (Haarnoja et al. 2018, "SAC: algorithms and applications") on a vector input.
 
 The agent sees one vector per step and nothing else: FANS-RL feeds concat(s^min, θ^min), the SAC
-baseline the observation features, the Oracle the observation and the true θ. Actions are in
-[-1, 1] (a tanh-squashed Gaussian); the trainer rescales them to the env's bounds.
+baseline the observation features, the Oracle the observation and the true θ. The critics may
+train on another vector of the same width (`SACBatch.critic_inputs`, an asymmetric actor-critic:
+FANS-RL's `--critic-theta held`). Actions are in [-1, 1] (a tanh-squashed Gaussian); the trainer
+rescales them to the env's bounds.
 
 What D.4.2 fixes: 2 hidden layers of 256 for the actor and each critic, lr 3e-4, batch 256 (the
 buffer of 50,000 is `replay.py`'s). The rest is the paper's SAC: twin Q critics whose smaller value
