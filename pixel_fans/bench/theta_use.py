@@ -6,9 +6,9 @@ For each FANS-RL or Oracle run (a run directory, or those inside a folder such a
 with the θ columns of the inputs shuffled across the batch (each state paired with the θ of
 another step; a `--critic-theta held` run's critic reads the held θ it trained on). It prints
 the spread of Q over the batch (min of the twin critics), the mean |ΔQ| the shuffle causes, and
-the mean |Δ| of the actor's Gaussian mean (before the tanh). A θ
-the critic ignores gives |ΔQ| near 0; on the wind check the Oracle's Q moves by most of its
-spread. SAC runs have no θ input and are skipped in a folder, refused when named.
+the mean |Δ| of the actor's Gaussian mean (before the tanh). A θ the critic ignores gives |ΔQ|
+near 0; on the wind check the Oracle's Q moves by most of its spread. SAC runs have no θ input
+and are skipped in a folder, refused when named.
 """
 
 from __future__ import annotations
