@@ -152,6 +152,11 @@ class TrainConfig:
     save_video: bool = False
     """Also save each evaluation's first episode as an MP4 in RUN_DIR/videos."""
 
+    @property
+    def critics_on_held_theta(self) -> bool:
+        """Whether SAC's critics read the segment-held θ (`critic_theta="held"`, FANS-RL only)."""
+        return self.method == "fans" and self.critic_theta == "held"
+
     def to_json(self) -> str:
         return json.dumps(dataclasses.asdict(self), indent=2, sort_keys=True)
 

@@ -230,7 +230,7 @@ class Trainer:
 
     def _sac_update(self) -> dict[str, float]:
         assert self.inputs is not None and self.sac is not None
-        held = self.config.method == "fans" and self.config.critic_theta == "held"
+        held = self.config.critics_on_held_theta
         batch = self.replay.sample_transitions(self.config.sac_batch, self.rng, held=held)
         key = "latent_state" if self.spec.pixels else "obs"
 

@@ -52,7 +52,7 @@ def theta_use(run_dir: Path, samples: int, seed: int) -> ThetaUse:
     try:
         assert trainer.inputs is not None and trainer.sac is not None
         rng = np.random.default_rng(seed)
-        held = method == "fans" and trainer.config.critic_theta == "held"
+        held = trainer.config.critics_on_held_theta
         batch = trainer.replay.sample_transitions(samples, rng, held=held)
         state = batch["latent_state" if trainer.spec.pixels else "obs"]
 
