@@ -87,8 +87,13 @@ class TrainConfig:
     loop, so the model settles as the policy trains on it (docs/paper_map.md, departure 18)."""
     sequence_length: int = 10
     """Length k of the sequences the FN-VAE trains on."""
+    model_burn_in: int = 0
+    """Replay slots before each FN-VAE training window that the model runs over first, without
+    gradient, so that its history LSTMs enter the window as acting's did (R2D2's burn-in); at
+    least the episode length makes them match exactly (0: a fresh history at the window start,
+    Alg. A1's window alone). Every window starts from the θ chain acting carried into it."""
     model_batch: int = 32
-    """Sequences per FN-VAE batch."""
+    """Sequences per FN-VAE batch (D.4: 256; the presets take fewer for speed on the CPU)."""
     sac_batch: int = 256
     """Transitions per SAC batch (D.4.2)."""
     critic_grad_clip: float = 0.0
@@ -112,6 +117,12 @@ class TrainConfig:
     """Replay capacity in env steps (D.4.2)."""
     latent_dim: int = 40
     """Latent state features of the pixel model (D.4)."""
+    theta_s_dim: int = 20
+    """Dimensions of the inferred θ^s (D.4: 40 latent change factors, split evenly between θ^s
+    and θ^r; the cpu and debug presets take 4). Never the task's number of true factors: the
+    learned masks decide which dimensions matter."""
+    theta_r_dim: int = 20
+    """Dimensions of the inferred θ^r (see --theta-s-dim)."""
     seed: int = 0
     """Seed of everything (envs, networks, sampling)."""
     device: Device = "auto"
@@ -171,12 +182,14 @@ class TrainConfig:
 PRESETS: dict[str, dict[str, Any]] = {
     "debug": dict(total_steps=120, init_episodes=2, init_updates=3, start_steps=40,
                   model_every=4, sequence_length=4, model_batch=4, sac_batch=32, replay_size=2_000,
-                  latent_dim=8, image_size=16, frame_stack=2, eval_every=60, eval_episodes=1,
-                  checkpoint_every=60, log_every=30, rerun_every=30),
+                  latent_dim=8, theta_s_dim=4, theta_r_dim=4, image_size=16, frame_stack=2,
+                  eval_every=60, eval_episodes=1, checkpoint_every=60, log_every=30,
+                  rerun_every=30),
     # Sized from the measured cost of a pixel FN-VAE update at 32 px, batch 16 × 10 (about 2 s,
     # 300 + 500 of them); timed end to end, the Sawyer-Peg pixel run took 25 min on 2 cores.
     "cpu": dict(total_steps=5_000, init_episodes=20, init_updates=300, start_steps=1_000,
-                model_every=10, model_batch=16, sac_batch=256, image_size=32, eval_every=2_500),
+                model_every=10, model_batch=16, theta_s_dim=4, theta_r_dim=4, sac_batch=256,
+                image_size=32, eval_every=2_500),
     "paper": dict(total_steps=200_000, init_episodes=100, init_updates=5_000, start_steps=5_000,
                   model_every=1, model_batch=32, image_size=64, eval_every=10_000),
 }

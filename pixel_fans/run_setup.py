@@ -56,15 +56,17 @@ def resolve_pixels(config: TrainConfig) -> bool:
 def check_values(config: TrainConfig, pixels: bool) -> None:
     """Budgets, sizes and counts that cannot work."""
     positive = ["total_steps", "init_episodes", "init_updates", "sequence_length", "model_batch",
-                "sac_batch", "replay_size", "latent_dim", "eval_episodes", "checkpoint_every",
-                "keep_checkpoints", "log_every", "rerun_every", "model_every"]
+                "sac_batch", "replay_size", "latent_dim", "theta_s_dim", "theta_r_dim",
+                "eval_episodes", "checkpoint_every", "keep_checkpoints", "log_every",
+                "rerun_every", "model_every"]
     for name in positive:
         value = getattr(config, name)
         if value < 1:
             flag = "--" + name.replace("_", "-")
             raise UsageError(f"{flag} must be a positive number, got {value}")
     for name in ("start_steps", "eval_every", "threads", "sparsity_weight",
-                 "mask_warmup_updates", "critic_grad_clip", "input_clip", "refresh_theta_every"):
+                 "mask_warmup_updates", "critic_grad_clip", "input_clip", "refresh_theta_every",
+                 "model_burn_in"):
         if getattr(config, name) < 0:
             raise UsageError(f"--{name.replace('_', '-')} must be >= 0")
     if config.mask_warmup_updates and config.mask_warmup_updates >= config.init_updates:

@@ -36,7 +36,13 @@ from pixel_fans.envs.schedules import restore_rng, rng_state
 from pixel_fans.evaluation import evaluate, theta_vector, to_env_action
 from pixel_fans.features import PolicyInputs, Standardizer
 from pixel_fans.interrupts import EXIT_CODES, RunInterrupted, StopRequest, stop_on_signals
-from pixel_fans.model_training import ModelUpdater, build_model, to_model_batch
+from pixel_fans.model_training import (
+    ModelUpdater,
+    build_model,
+    chain_carry,
+    relabel_replay,
+    to_model_batch,
+)
 from pixel_fans.run_logging import RunLogger
 from pixel_fans.run_setup import (
     UsageError,
@@ -50,6 +56,8 @@ from pixel_fans.run_setup import (
 from pixel_fans.seeding import derive_seed, seed_everything
 from pixel_fans.viz.model_views import build_recorder, log_step_views
 
+RELABELS = 10
+"""Times the model initialisation relabels its random episodes with the θ it infers."""
 MAX_SKIPPED_UPDATES = 20
 """Non-finite model (or SAC) updates in a row after which the run stops (the last checkpoint is
 kept)."""
@@ -81,12 +89,7 @@ class Trainer:
         self.uses_model = config.method == "fans" or spec.pixels
         self.model = build_model(config, spec, device) if self.uses_model else None
         self.updater = ModelUpdater(self.model) if self.model is not None else None
-        dims = self.model.dims if self.model is not None else None
-        self.replay = ReplayBuffer.for_spec(
-            spec, capacity=config.replay_size,
-            theta_s_dim=dims.theta_s_dim if dims else None,
-            theta_r_dim=dims.theta_r_dim if dims else None,
-            latent_dim=dims.state_dim if dims and spec.pixels else None)
+        self.replay = self._replay_buffer(config.replay_size)
         self.perception = Perception(self.model, spec, device)
         self.eval_perception = Perception(self.model, spec, device)
         self.rng = np.random.default_rng(derive_seed(config.seed, "trainer"))
@@ -103,6 +106,16 @@ class Trainer:
         self.last_eval_step = -1
         self.logger: RunLogger | None = None
 
+    def _replay_buffer(self, capacity: int) -> ReplayBuffer:
+        """A replay for this run: with a model, it also stores the inferred θ (and pixel latent
+        states) the agent acted on."""
+        dims, spec = self.model.dims if self.model is not None else None, self.spec
+        return ReplayBuffer.for_spec(
+            spec, capacity=capacity,
+            theta_s_dim=dims.theta_s_dim if dims else None,
+            theta_r_dim=dims.theta_r_dim if dims else None,
+            latent_dim=dims.state_dim if dims and spec.pixels else None)
+
     # --- the two phases --------------------------------------------------------------------
 
     def _reset_env(self) -> tuple[np.ndarray, dict[str, Any]]:
@@ -114,8 +127,15 @@ class Trainer:
         """Alg. A2 lines 3-6: random episodes, the model learned on them, the graph fixed."""
         config, spec = self.config, self.spec
         episodes: list[list[tuple[np.ndarray, np.ndarray, float, bool, bool, dict]]] = []
-        scratch = ReplayBuffer.for_spec(spec, capacity=max(config.init_episodes *
-                                                           (spec.episode_length + 1), 2))
+        scratch = self._replay_buffer(max(config.init_episodes * (spec.episode_length + 1), 2))
+        # placeholders for the θ (and pixel states) the fitted model labels them with
+        blank: dict[str, np.ndarray | None] = dict(theta_s=None, theta_r=None, latent_state=None)
+        if self.model is not None:
+            dims = self.model.dims
+            blank.update(theta_s=np.zeros(dims.theta_s_dim, np.float32),
+                         theta_r=np.zeros(dims.theta_r_dim, np.float32))
+            if spec.pixels:
+                blank["latent_state"] = np.zeros(dims.state_dim, np.float32)
         for _ in range(config.init_episodes):
             obs, info = self._reset_env()
             rows: list[tuple[np.ndarray, np.ndarray, float, bool, bool, dict]] = []
@@ -127,11 +147,14 @@ class Trainer:
                 rows.append((obs, action, float(reward), terminated, truncated, info))
                 scratch.add(obs, action, float(reward), is_first=first, terminated=terminated,
                             truncated=truncated, theta_true=theta_vector(spec, info),
-                            change_point=change_point(spec, first, int(info["global_step"])))
+                            change_point=change_point(spec, first, int(info["global_step"])),
+                            theta_s=blank["theta_s"], theta_r=blank["theta_r"],
+                            latent_state=blank["latent_state"])
                 self.step += 1
                 done, first = terminated or truncated, False
                 obs, info = next_obs, next_info
-            scratch.add_final(obs, theta_true=theta_vector(spec, info))
+            scratch.add_final(obs, theta_true=theta_vector(spec, info), theta_s=blank["theta_s"],
+                              theta_r=blank["theta_r"], latent_state=blank["latent_state"])
             rows.append((obs, np.zeros(spec.action_dim, np.float32), 0.0, False, False, info))
             episodes.append(rows)
             self.episodes += 1
@@ -140,17 +163,20 @@ class Trainer:
         self._fill_replay(episodes)
 
     def _fit_model(self, scratch: ReplayBuffer) -> None:
+        """Alg. A2 line 5. The random episodes carry no θ yet: every `RELABELS`-th of the
+        updates, the model being fitted labels them with its own θ chain first, so that its
+        windows start from a θ_{m-1} as acting's steps do (`model_training`)."""
         assert self.model is not None and self.updater is not None
         config = self.config
         length = min(config.sequence_length, len(scratch))
         sample = scratch.sample_sequences(max(config.model_batch, 8), length, self.rng)
         self.model.fit_normalization(to_model_batch(sample, self.device))
+        relabel_every = max(config.init_updates // RELABELS, 1)
         for update in range(config.init_updates):
             self.model.anneal(update)
-            batch = to_model_batch(scratch.sample_sequences(config.model_batch, length,
-                                                            self.rng), self.device)
-            values = self.updater.update(batch)
-            self._check_skipped()
+            if update % relabel_every == 0:
+                relabel_replay(self.model, scratch, self.device)
+            values = self._model_update(scratch)
             if (update + 1) % max(config.init_updates // 5, 1) == 0:
                 self._log({f"init/{key}": value for key, value in values.items()})
         self.model.freeze_graph()
@@ -248,11 +274,15 @@ class Trainer:
         self._check_skipped()
         return values
 
-    def _model_update(self) -> dict[str, float]:
-        assert self.updater is not None
-        sample = self.replay.sample_sequences(self.config.model_batch,
-                                              self.config.sequence_length, self.rng)
-        values = self.updater.update(to_model_batch(sample, self.device))
+    def _model_update(self, replay: ReplayBuffer) -> dict[str, float]:
+        """One FN-VAE update on windows of `replay`, each from the θ chain acting carried into it
+        and after `model_burn_in` slots of burn-in (fewer where the replay is short)."""
+        assert self.updater is not None and self.model is not None
+        length = min(self.config.sequence_length, len(replay))
+        burn_in = min(self.config.model_burn_in, len(replay) - length)
+        sample = replay.sample_sequences(self.config.model_batch, length, self.rng, burn_in)
+        values = self.updater.update(to_model_batch(sample, self.device),
+                                     chain_carry(self.model, sample, self.device), burn_in)
         self._check_skipped()
         return values
 
@@ -305,7 +335,7 @@ class Trainer:
                 self.replay.add_final(next_obs, **self._stored(next_percept, next_info,
                                                                next_change))
             if self.uses_model and self.policy_steps % config.model_every == 0:
-                self.latest.update(self._model_update())
+                self.latest.update(self._model_update(self.replay))
             self.latest.update(self._sac_update())
             if self.policy_steps % config.rerun_every == 0:
                 # o_t with its reconstruction, and the prediction of o_{t+1} from (s_t, a_t)
@@ -351,26 +381,10 @@ class Trainer:
 
     def refresh_replay_theta(self) -> None:
         """`refresh_theta_every`: the θ^s, θ^r (and pixel latent states) of every kept replay
-        slot re-inferred by the current FN-VAE, oldest episode first, as `_fill_replay` infers the
-        initial ones. Slots before the oldest kept episode start keep what they hold."""
-        replay, spec = self.replay, self.spec
-        perception = Perception(self.model, spec, self.device)  # a θ chain of its own
-        step, change = replay.stored("step"), replay.stored("change_point")
-        action, reward = replay.stored("action"), replay.stored("reward")
-        keys = ("theta_s", "theta_r", "latent_state") if spec.pixels else ("theta_s", "theta_r")
-        values = {key: replay.stored(key) for key in keys}
-        starts = np.flatnonzero(step == 0)
-        for slot in range(int(starts[0]) if starts.size else len(replay), len(replay)):
-            first = bool(step[slot] == 0)
-            percept = perception.observe(
-                replay.observation(slot),
-                np.zeros(spec.action_dim, np.float32) if first else action[slot - 1],
-                0.0 if first else float(reward[slot - 1]), first, bool(change[slot]))
-            values["theta_s"][slot], values["theta_r"][slot] = percept.theta_s, percept.theta_r
-            if spec.pixels:
-                values["latent_state"][slot] = percept.state
-        for key, array in values.items():
-            replay.overwrite(key, array)
+        slot re-inferred by the current FN-VAE, oldest episode first, with a θ chain of its own,
+        as `_fill_replay` infers the initial ones (`relabel_replay`)."""
+        assert self.model is not None
+        relabel_replay(self.model, self.replay, self.device)
 
     def _end_episode(self, episode_return: float, success: bool, length: int,
                      info: dict) -> None:

@@ -19,7 +19,8 @@ def test_replay_theta_scores_fans_runs_and_refuses_the_rest(
     capsys.readouterr()  # the training runs' own output
 
     scores = replay_correlations(runs / "cheetah-fans", bins=3)
-    assert set(scores) == {("theta_s0", "wind"), ("theta_r0", "wind")}  # the debug θ dims
+    dims = [f"theta_{group}{i}" for group in "sr" for i in range(4)]  # the debug θ sizes
+    assert set(scores) == {(dim, "wind") for dim in dims}
     assert all(len(rs) == 3 for rs in scores.values())
     # One slice: the r of the checkpoint's own arrays (unwrapped: the debug replay is not full).
     replay = load_latest(runs / "cheetah-fans")[0]["replay"]["arrays"]
@@ -32,7 +33,7 @@ def test_replay_theta_scores_fans_runs_and_refuses_the_rest(
     lines = capsys.readouterr().out.splitlines()
     assert lines[0].startswith("Pearson r of the replay's inferred θ")
     assert [line.split()[:4] for line in lines[1:]] == [
-        ["cheetah-fans", "theta_s0", "~", "wind"], ["cheetah-fans", "theta_r0", "~", "wind"]]
+        ["cheetah-fans", dim, "~", "wind"] for dim in dims]
 
     with pytest.raises(RunDirError, match="sac run: only FANS-RL infers θ"):
         replay_correlations(runs / "cheetah-sac", bins=3)

@@ -21,6 +21,6 @@ def test_theta_report_covers_every_factor_at_every_step(tmp_path: Path,
     # each θ dimension's own signed r, so that θ^s and θ^r can be told apart
     line = next(row for row in capsys.readouterr().out.splitlines() if "by dimension" in row)
     signed = dict(re.findall(r"(theta_[sr]\d) ([+-](?:\d\.\d\d|nan))", line))
-    assert set(signed) == {"theta_s0", "theta_r0"}
+    assert set(signed) == {f"theta_{group}{i}" for group in "sr" for i in range(4)}  # debug
     defined = [abs(float(r)) for r in signed.values() if not r.endswith("nan")]
     assert max(defined) == pytest.approx(table["wind"]["all"], abs=0.006)  # its largest |r|

@@ -30,17 +30,16 @@ def test_env_checker_passes(task: str, pixels: bool) -> None:
 
 
 def _factor_times(env, episodes: int, steps: int) -> list[tuple[int, dict]]:
-    """`(t, info)` pairs, t the global step whose factor the info should report.
-
-    After reset that is the step about to run; after a step, the one that just ran (t - 1).
-    """
+    """`(t, info)` pairs, t the global step whose factor the info should report: the step about
+    to run (what the next action meets), except after an episode's last step, where nothing
+    follows and it stays the one that just ran (t - 1)."""
     pairs = []
     for _ in range(episodes):
         _, info = env.reset()
         pairs.append((info["global_step"], info))
         for _ in range(steps):
-            *_, info = env.step(np.zeros(6))
-            pairs.append((info["global_step"] - 1, info))
+            *_, truncated, info = env.step(np.zeros(6))
+            pairs.append((info["global_step"] - int(truncated), info))
     return pairs
 
 
@@ -194,3 +193,19 @@ def test_two_live_envs_render_their_own_scenes() -> None:
     third.close()
     assert np.array_equal(second.render(), b) and b.std() > 5
     first.close(), second.close()
+
+
+@pytest.mark.parametrize("task", ["half_cheetah_wind_wep", "half_cheetah_wind_cont"])
+def test_the_info_theta_is_the_wind_the_next_action_meets(task: str) -> None:
+    """An Oracle reads θ from the info of o_t: at a change point too, that must be the wind the
+    step taken at o_t runs under (the force MuJoCo applies during it), never the previous one."""
+    env, _ = make_env(task, seed=0)
+    base = env.unwrapped
+    _, info = env.reset()
+    for _ in range(25):  # across the within-episode change points at global steps 10 and 20
+        t = info["global_step"]
+        applied = -base.data.xfrc_applied[base._torso, 0] / base.wind_scale
+        assert info["theta"]["wind"] == pytest.approx(applied)
+        expected = sch.wind_within(t) if task.endswith("wep") else sch.wind_continuous(t)
+        assert applied == pytest.approx(expected)
+        *_, info = env.step(np.zeros(6))

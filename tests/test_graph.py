@@ -64,7 +64,7 @@ def test_theta_reaches_the_reward_directly_or_through_the_theta_chain() -> None:
 
 
 def test_model_graph_follows_its_masks() -> None:
-    model = make_model(False)  # d = 4, θ^s = 1
+    model = make_model(False, theta_s_dim=1, theta_r_dim=2)  # d = 4
     with torch.no_grad():
         for key in ("s_to_s", "s_to_r", "theta_s_to_s"):
             model.masks.logits[key].fill_(-5.0)
@@ -77,7 +77,7 @@ def test_model_graph_follows_its_masks() -> None:
 
 @pytest.mark.parametrize("pixels", [False, True])
 def test_graph_json_has_the_issue_shape(pixels: bool, tmp_path: Path) -> None:
-    model = make_model(pixels)
+    model = make_model(pixels, theta_s_dim=1, theta_r_dim=2)
     data = json.loads(json.dumps(model.graph().to_json()))
     assert set(data) == {"masks", "s_min", "theta_min"}
     expected = ["s->s", "a->s", "theta_s->s", "s->r", "a->r", "theta_s->theta_s",

@@ -78,12 +78,12 @@ def test_continuous_mass_follows_schedule_every_step_and_across_resets(envs) -> 
     seen = []
     for episode, episode_steps in enumerate((6, 4)):
         for _ in range(episode_steps):
-            t = env.global_step  # the step about to be simulated
-            *_, info = env.step(rng.uniform(-1, 1, 8))
-            expected = minitaur_mass_continuous(t)
-            assert info["theta"]["mass"] == pytest.approx(expected)
-            assert simulator_mass(env) == pytest.approx(nominal_mass(env) * expected)
+            t = env.global_step  # the step about to be simulated, under the info's mass
+            assert info["theta"]["mass"] == pytest.approx(minitaur_mass_continuous(t))
+            assert simulator_mass(env) == pytest.approx(
+                nominal_mass(env) * minitaur_mass_continuous(t))
             seen.append(simulator_mass(env))
+            *_, info = env.step(rng.uniform(-1, 1, 8))
         _, info = env.reset()  # next episode: the global step goes on
         assert info["episode"] == episode + 1 and info["global_step"] == len(seen)
         t = env.global_step
@@ -96,10 +96,10 @@ def test_within_episode_mass_changes_every_20_steps(envs) -> None:
     env.reset(seed=3)
     masses = []
     for _ in range(45):
-        t = env.global_step
-        env.step(np.zeros(8))
+        t = env.global_step  # the mass this step runs under is already in place
         assert simulator_mass(env) == pytest.approx(nominal_mass(env) * minitaur_mass_within(t))
         masses.append(simulator_mass(env))
+        env.step(np.zeros(8))
     change_points = [k for k in range(1, 45) if masses[k] != masses[k - 1]]
     assert change_points == [20, 40]
     env.reset()  # episode 1 starts at global step 45, inside the third block

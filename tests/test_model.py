@@ -80,7 +80,7 @@ def test_total_is_the_d4_weighted_sum(pixels: bool) -> None:
 
 def test_sparsity_is_the_weighted_l1_of_the_edge_probabilities() -> None:
     model = make_model(pixels=True)
-    d, m, p, q = 6, 2, 1, 2  # tiny latent size 6; θ sizes from the spec's names
+    d, m, p, q = 6, 2, 4, 4  # the tiny config's latent and θ sizes
     entries = d * d + d * m + d * p + d + m + p * p + q * q + d
     expected = 0.1 * entries / (1 + math.exp(-3.0))
     assert model.loss(make_batch(True)).terms["sparse"].item() == pytest.approx(expected, rel=1e-5)
@@ -99,22 +99,45 @@ def test_pixel_and_symbolic_modes_use_the_same_classes() -> None:
     assert sym.dims.state_dim == 4 and pix.dims.state_dim == 6  # observed d vs latent_dim
 
 
+@pytest.mark.parametrize("posterior", ["segment", "step"])
 @pytest.mark.parametrize("pixels", [False, True])
-def test_step_by_step_acting_matches_the_sequence_pass(pixels: bool) -> None:
-    model = make_model(pixels, theta_posterior="step").eval()
-    batch = make_batch(pixels, batch=2, steps=6)
+def test_step_by_step_acting_matches_the_sequence_pass(pixels: bool, posterior: str) -> None:
+    """Acting sees what training sees: on every step, the states too (the pixel state posterior
+    is conditioned on the filtered θ^s in both, never on the segment's hindsight value)."""
+    model = make_model(pixels, theta_posterior=posterior).eval()
+    batch = make_batch(pixels, batch=2, steps=9)
     with torch.no_grad():
         seq, _ = model.observe(batch)
     carry = model.initial_carry(2)
-    for t in range(6):
+    for t in range(9):
         prev_a = batch["action"][:, t - 1] if t else torch.zeros(2, 2)
         prev_r = batch["reward"][:, t - 1] if t else torch.zeros(2)
         out, carry = model.step(batch["obs"][:, t], prev_a, prev_r, batch["is_first"][:, t],
                                 batch["change_point"][:, t], carry)
-        assert torch.allclose(out.state, seq.states.mean[:, t], atol=1e-5)
-        assert torch.allclose(out.theta_s, seq.factors.theta_s_mean[:, t], atol=1e-5)
-        assert torch.allclose(out.theta_r, seq.factors.theta_r_mean[:, t], atol=1e-5)
-        assert out.theta_s_prior.shape == (2, 1) and out.theta_r_prior.shape == (2, 2)
+        assert torch.allclose(out.state, seq.states.mean[:, t], atol=1e-5), t
+        assert torch.allclose(out.theta_s, seq.factors.theta_s_mean[:, t], atol=1e-5), t
+        assert torch.allclose(out.theta_r, seq.factors.theta_r_mean[:, t], atol=1e-5), t
+
+
+@pytest.mark.parametrize("pixels", [False, True])
+def test_padded_slots_change_no_loss_term(pixels: bool) -> None:
+    """An episode's final row (`is_last`) holds padding for its action and reward: whatever it
+    holds, every term and the reward normalisation stay the same."""
+    batch = make_batch(pixels, batch=2, steps=8, episode=4)
+    batch["is_last"] = torch.zeros_like(batch["is_first"])
+    batch["is_last"][:, [3, 7]] = True
+    other = {key: value.clone() for key, value in batch.items()}
+    other["action"][:, [3, 7]] = 0.9
+    other["reward"][:, [3, 7]] = 1e3
+    terms = []
+    for run in (batch, other):
+        model = make_model(pixels).train()
+        model.fit_normalization(run)
+        torch.manual_seed(1)  # the same posterior and mask draws
+        terms.append({k: v.item() for k, v in model.loss(run).terms.items()})
+        terms[-1]["reward_loc"] = model.reward_loc.item()
+        terms[-1]["reward_scale"] = model.reward_scale.item()
+    assert terms[0] == pytest.approx(terms[1], rel=1e-6)
 
 
 @pytest.mark.parametrize("pixels", [False, True])
@@ -174,7 +197,7 @@ def test_mixed_encoder_is_one_inference_network() -> None:
     assert list(model.change_factors.inference) == ["sr"]
     out = model.loss(make_batch(True))
     assert torch.isfinite(out.total) and set(out.terms) == PIXEL_TERMS
-    assert out.output.factors.theta_s.shape[-1] == 1 and out.output.factors.theta_r.shape[-1] == 2
+    assert out.output.factors.theta_s.shape[-1] == 4 and out.output.factors.theta_r.shape[-1] == 4
 
 
 @pytest.mark.parametrize("kind", ["plain", "ma", "ema"])
@@ -213,7 +236,9 @@ def test_config_defaults_are_the_appendix_values() -> None:
     with pytest.raises(ValueError, match="smoothness"):
         FNVAEConfig(smoothness="wiggly")
     model = FNVAE(make_spec(True), FNVAEConfig(latent_dim=40))
-    assert model.dims.state_dim == 40 and model.dims.theta_r_dim == 2
+    # D.4's 40 latent change factors, split between θ^s and θ^r; never the spec's 1 and 2 names
+    assert model.dims.state_dim == 40 and (model.dims.theta_s_dim, model.dims.theta_r_dim) == (
+        20, 20)
 
 
 def test_repr_lists_parts_and_parameter_counts() -> None:

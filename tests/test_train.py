@@ -135,7 +135,7 @@ def test_policy_inputs_saved_before_theta_standardisation_take_theta_as_given(
     trainer.close()
     assert state.pop("inferred_norm") is None
     inputs = PolicyInputs.from_state(state, input_clip=10.0)
-    theta_s, theta_r = np.array([[40.0]]), np.array([[-40.0]])
+    theta_s, theta_r = np.full((1, 4), 40.0), np.full((1, 4), -40.0)  # the debug θ sizes
     given = inputs(inputs.state_norm.loc[None], theta_s, theta_r, np.zeros((1, 1)))
     n = len(inputs.state_index)
     expected = np.concatenate([theta_s[:, list(inputs.theta_s_index)],

@@ -239,6 +239,37 @@ class ReplayBuffer:
         ok &= self._stack_ok(logical[:-1], step[:-1])
         return np.flatnonzero(ok)
 
+    def _starts_segment(self) -> np.ndarray:
+        """`(len(self),)` bool: the kept slot starts a change segment (a change point, an episode
+        start, or the oldest slot kept)."""
+        physical = self._physical(np.arange(self._size))
+        starts = self._arrays["change_point"][physical] | (self._arrays["step"][physical] == 0)
+        if self._size:
+            starts[0] = True
+        return starts
+
+    def _segment_starts(self) -> np.ndarray:
+        """`(len(self),)` logical position of the first kept slot of each slot's change segment."""
+        starts = self._starts_segment()
+        return np.maximum.accumulate(np.where(starts, np.arange(self._size), 0))
+
+    def _theta_chain(self, before: np.ndarray) -> dict[str, np.ndarray]:
+        """The θ chain an acting FN-VAE carried after observing slots `before` `(B,)` (logical,
+        -1 for none): its θ there (`chain_theta_*`, the stored inferred θ of that slot) and the
+        previous segment's θ (`chain_theta_*_prev`, stored at the slot before its segment began),
+        with `chain_has_theta` / `chain_has_prev` `(B,)` saying whether those slots are kept."""
+        has = before >= 0
+        prev = np.where(has, self._segment_starts()[np.maximum(before, 0)] - 1, -1)
+        has_prev = prev >= 0
+        chain = {"chain_has_theta": has, "chain_has_prev": has_prev}
+        for key in ("theta_s", "theta_r"):
+            values = self._arrays[key]
+            chain[f"chain_{key}"] = np.where(
+                has[:, None], values[self._physical(np.maximum(before, 0))], 0.0)
+            chain[f"chain_{key}_prev"] = np.where(
+                has_prev[:, None], values[self._physical(np.maximum(prev, 0))], 0.0)
+        return chain
+
     def segment_ends(self) -> np.ndarray:
         """`(len(self),)` logical position of the last kept slot of each slot's change segment.
 
@@ -246,10 +277,7 @@ class ReplayBuffer:
         the next one; a segment still being written (the newest) ends at the newest slot for now.
         Slots before the first start kept belong to the segment they continue.
         """
-        physical = self._physical(np.arange(self._size))
-        starts = self._arrays["change_point"][physical] | (self._arrays["step"][physical] == 0)
-        if self._size:
-            starts[0] = True
+        starts = self._starts_segment()
         last = np.flatnonzero(np.append(starts[1:], True))
         return last[np.cumsum(starts) - 1]
 
@@ -297,18 +325,23 @@ class ReplayBuffer:
         return batch
 
     def sample_sequences(
-        self, batch_size: int, length: int, rng: np.random.Generator
+        self, batch_size: int, length: int, rng: np.random.Generator, burn_in: int = 0
     ) -> dict[str, np.ndarray]:
-        """`batch_size` windows of `length` consecutive slots, never across the write head.
+        """`batch_size` windows of `burn_in + length` consecutive slots, never across the write
+        head.
 
         Windows may cross episodes; `is_first` marks where one starts (reset carries there).
         Returns obs `(B, T, k, H, W, 3)` uint8 or `(B, T, d)`, action `(B, T, m)`, reward
         `(B, T)`, is_first / is_last / terminated / change_point `(B, T)` bool, theta_true
         `(B, T, n)`, theta_s / theta_r if stored, and index `(B, T)` (as in `sample_transitions`).
         At `is_last` slots (an episode's final observation) action and reward are zero padding.
+        Where θ^s and θ^r are stored, also the θ chain that acting carried into each window's
+        slot `burn_in` (`_theta_chain` of the slot before it), so that a model trained on the
+        window from there starts from the θ_{m-1} it acted with.
         """
-        if length < 1:
-            raise ValueError(f"length must be >= 1, got {length}")
+        if length < 1 or burn_in < 0:
+            raise ValueError(f"length must be >= 1 and burn_in >= 0, got {length}, {burn_in}")
+        length += burn_in
         candidates = np.arange(max(self._size - length + 1, 0))
         step = self._arrays["step"][self._physical(candidates)]
         candidates = candidates[self._stack_ok(candidates, step)]
@@ -322,6 +355,8 @@ class ReplayBuffer:
                  "index": self._written - self._size + logical}
         for key in ("action", "reward", "is_last", "terminated", "change_point", *self._thetas):
             batch[key] = arrays[key][physical]
+        if "theta_s" in arrays and "theta_r" in arrays:
+            batch.update(self._theta_chain(logical[:, burn_in] - 1))
         return batch
 
     def stored(self, key: str) -> np.ndarray:
@@ -341,9 +376,9 @@ class ReplayBuffer:
             raise ValueError(f"{key} values have shape {values.shape}, expected {expected}")
         self._arrays[key][self._physical(np.arange(self._size))] = values
 
-    def observation(self, logical: int) -> np.ndarray:
+    def observation(self, logical: int | np.ndarray) -> np.ndarray:
         """The observation of kept slot `logical` (0 = oldest) as the env gave it: `(k, H, W, 3)`
-        (its stack, rebuilt) or `(d,)`."""
+        (its stack, rebuilt) or `(d,)`; an array of slots `(*S,)` gives `(*S, ...)`."""
         return self._stacked(np.asarray(logical))
 
     # --- size and checkpoints --------------------------------------------------------------

@@ -42,6 +42,15 @@ def f1_score(pred: np.ndarray, true: np.ndarray) -> float:
     return 1.0 if tp + fp + fn == 0 else 2 * tp / (2 * tp + fp + fn)
 
 
+def mask_f1(key: str, pred: np.ndarray, true: np.ndarray) -> float:
+    """F1 of learned mask `key` against the truth. For `theta_s->s` it scores which states any θ^s
+    dimension touches: the learned θ has its own number of dimensions, and Proposition 4
+    identifies only the affected states, not how θ is split into dimensions."""
+    if key == "theta_s->s":
+        return f1_score(np.any(pred, axis=1, keepdims=True), np.any(true, axis=1, keepdims=True))
+    return f1_score(pred, true)
+
+
 def _fourier(x: np.ndarray, freqs: np.ndarray, phase: np.ndarray) -> np.ndarray:
     """Columns [x, √(2/F)·cos(x W + b)]; x `(n, k)` standardised."""
     return np.concatenate([x, np.sqrt(2.0 / freqs.shape[1]) * np.cos(x @ freqs + phase)], 1)

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from pixel_fans.bench.ci_baseline import ci_baseline, f1_score
+from pixel_fans.bench.ci_baseline import ci_baseline, mask_f1
 from pixel_fans.envs.registry import make_env
 from pixel_fans.envs.spec import EnvSpec
 from pixel_fans.envs.synthetic import SyntheticFNMDP
@@ -181,7 +181,7 @@ def evaluate_model(model: FNVAE, data: Episodes) -> ModelScores:
     theta_r = out.factors.theta_r_mean[:, h - 1].numpy()
     graph = model.graph()
     return ModelScores(
-        f1={k: f1_score(graph.masks[k].values, data.true_graph[k]) for k in SCORED_MASKS},
+        f1={k: mask_f1(k, graph.masks[k].values, data.true_graph[k]) for k in SCORED_MASKS},
         r_theta_s=min(best_abs_corr(theta_s, data.theta_s[starts, j])
                       for j in range(data.theta_s.shape[1])),
         r_theta_r=best_abs_corr(theta_r, data.theta_r[starts, 0]),
@@ -239,7 +239,7 @@ def main(argv: list[str] | None = None) -> str:
     t0 = time.monotonic()
     baseline = ci_baseline(data.obs, data.action, data.reward, seed=args.seed)
     baseline_seconds = time.monotonic() - t0
-    baseline_f1 = {k: f1_score(baseline[k], data.true_graph[k]) for k in SCORED_MASKS}
+    baseline_f1 = {k: mask_f1(k, baseline[k], data.true_graph[k]) for k in SCORED_MASKS}
     model, updates, seconds = train_model(data, args.updates, args.minutes, args.seed, args.window,
                                          mask_learning_rate=args.mask_lr,
                                          mask_init_logit=args.mask_init,

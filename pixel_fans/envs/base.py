@@ -16,6 +16,10 @@ For analysis, `hold_factors({"wind": 20.0})` pins factors at values of one's cho
 override the schedule from the next `reset()` on, through every change point, until
 `hold_factors({})`. Held values are not part of `state_dict()`: training never holds a factor.
 
+`info["theta"]` returned with o_t holds the factors the next `step(a_t)` runs under: a change
+point at global step t is applied at the end of the step that reaches t, before o_t is observed,
+so an Oracle given the θ of o_t's info acts on the factors its action meets.
+
 Pixel observations are uint8 `(k, H, W, 3)`: the last k frames, newest last; at reset the first
 frame fills the stack.
 """
@@ -183,8 +187,6 @@ class NonStationaryEnv(gym.Env[np.ndarray, np.ndarray], abc.ABC):
         if action.shape != self.action_space.shape:
             raise ValueError(f"action has shape {action.shape}, expected {self.action_space.shape}")
         action = np.clip(action, self.action_space.low, self.action_space.high)
-        if self.episode_step > 0 and self._update_theta():
-            self._apply_theta(self.theta)
         flagged = instability_count(self._mujoco_data())
         reward, info = self._step_sim(action)
         self.global_step += 1
@@ -200,6 +202,8 @@ class NonStationaryEnv(gym.Env[np.ndarray, np.ndarray], abc.ABC):
             terminated, reward = True, 0.0
             info["sim_unstable"] = True
         truncated = self.episode_step >= self.episode_length
+        if not (terminated or truncated) and self._update_theta():
+            self._apply_theta(self.theta)  # the factors of the next step, reported with o_{t+1}
         obs = self._last_obs if unstable else self._observe(new_episode=False)
         self._last_obs = obs
         return obs, float(reward), terminated, truncated, self._info(info)

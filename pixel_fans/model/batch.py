@@ -7,11 +7,15 @@ A batch is a dict of tensors over B sequences of T steps. Row t holds what happe
     reward       (B, T) float                                  r_t, received for a_t
     is_first     (B, T) bool                                   o_t starts an episode (after reset)
     change_point (B, T) bool                                   θ may differ from step t-1's
+    is_last      (B, T) bool, optional                         o_t ends an episode: a_t, r_t are
+                                                               padding (absent: no padding)
 
 `change_point` is True at every step for continuous change, at episode starts for across-episode
 change and every `change_interval` steps (and at episode starts) for within-episode change, as the
 env's `FactorSchedule.changes_at` says. Transitions s_{t-1} → s_t are scored only where
-`is_first[t]` is False; the last observation after an episode's final action need not be stored.
+`is_first[t]` is False. The last observation after an episode's final action need not be stored;
+where it is (the replay's layout), `is_last` marks it, and no loss term or normalisation
+statistic reads its padded action and reward (`valid_actions`).
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ import torch
 from pixel_fans.model.config import ModelDims
 
 BATCH_KEYS = ("obs", "action", "reward", "is_first", "change_point")
+OPTIONAL_KEYS = ("is_last",)
 
 
 def check_batch(batch: Mapping[str, torch.Tensor], dims: ModelDims) -> tuple[int, int]:
@@ -49,10 +54,19 @@ def check_batch(batch: Mapping[str, torch.Tensor], dims: ModelDims) -> tuple[int
             )
     if dims.pixels and obs.dtype != torch.uint8:
         raise ValueError(f"pixel obs must be uint8 frames, got {obs.dtype}")
-    for key in ("is_first", "change_point"):
+    if "is_last" in batch and tuple(batch["is_last"].shape) != (b, t):
+        raise ValueError(f"batch['is_last'] has shape {tuple(batch['is_last'].shape)}, expected "
+                         f"{(b, t)} (B={b}, T={t}; see pixel_fans.model.batch for the layout)")
+    for key in ("is_first", "change_point", *(k for k in OPTIONAL_KEYS if k in batch)):
         if batch[key].dtype != torch.bool:
             raise ValueError(f"batch[{key!r}] must be bool, got {batch[key].dtype}")
     return b, t
+
+
+def valid_actions(batch: Mapping[str, torch.Tensor]) -> torch.Tensor:
+    """`(B, T)` bool: rows whose action and reward are real, not an episode's final padding."""
+    is_last = batch.get("is_last")
+    return torch.ones_like(batch["is_first"]) if is_last is None else ~is_last
 
 
 def shift_previous(

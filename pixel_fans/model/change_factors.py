@@ -60,7 +60,7 @@ class FactorDynamics(nn.Module):
         self, theta_prev: torch.Tensor, has_prev: torch.Tensor, mask: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """theta_prev `(..., p)`, has_prev `(...)` bool, mask `(p, p)` → mean, std `(..., p)`."""
-        mean, std = self.gaussian(theta_prev, mask)
+        mean, std = self.gaussian(theta_prev, mask, has_prev)  # placeholders stay out of x̄
         flag = has_prev.unsqueeze(-1)
         return (
             torch.where(flag, mean, torch.zeros_like(mean)),
@@ -120,6 +120,7 @@ class ChangeFactors(nn.Module):
                 return self._split(getattr(tracks["sr"], attr))
             return getattr(tracks["s"], attr), getattr(tracks["r"], attr)
 
+        step_s, _ = both("sample")
         held_s, held_r = (hold(v, end) for v in both("sample"))
         mean_s, mean_r = both("mean")
         last_s, last_r = both("last")
@@ -132,7 +133,7 @@ class ChangeFactors(nn.Module):
             has_theta=torch.ones_like(carry.has_theta),
             has_prev=next(iter(tracks.values())).last_has_prev,
         )
-        return FactorOutput(held_s, held_r, mean_s, mean_r, tracks, rows, end), carry
+        return FactorOutput(held_s, held_r, mean_s, mean_r, step_s, tracks, rows, end), carry
 
     def kl_parts(self, factors: FactorOutput, masks: Masks) -> Gaussians:
         """(q mean, q std, prior mean, prior std) `(B, T, ·)` for `theta_s`, `theta_r`."""

@@ -1,7 +1,8 @@
 """FN-VAE configuration (frozen, typed; defaults from appendix D.4) and the resolved sizes.
 
-`FNVAEConfig` holds what a user chooses; `ModelDims` holds what the env decides (pixels or not,
-state and action sizes), resolved once from an `EnvSpec` by `resolve_dims` so that the config is
+`FNVAEConfig` holds what a user chooses, the θ sizes included (the model never reads how many
+true factors a task has); `ModelDims` holds what the env decides (pixels or not, state and action
+sizes) beside them, resolved once from an `EnvSpec` by `resolve_dims` so that the config is
 never mutated (DESIGN.md convention 1).
 """
 
@@ -22,10 +23,12 @@ class FNVAEConfig:
 
     latent_dim: int = 40
     """Latent state features in pixel mode (D.4: 40); symbolic mode uses the state dimension."""
-    theta_s_dim: int | None = None
-    """Size of θ^s; None: one per true dynamics factor of the task (at least 1)."""
-    theta_r_dim: int | None = None
-    """Size of θ^r; None: one per true reward factor of the task (at least 1)."""
+    theta_s_dim: int = 20
+    """Size of θ^s, chosen by the user, never read from the env: D.4 gives 40 latent change
+    factors on Half-Cheetah and Minitaur (20 on Sawyer), split here evenly between θ^s and θ^r;
+    C^{θs→s}, C^{θs→θs} and θ^min decide which dimensions matter."""
+    theta_r_dim: int = 20
+    """Size of θ^r (see `theta_s_dim`); every θ^r dimension reaches the reward (B.3)."""
     cnn_filters: tuple[int, ...] = (32, 64, 128, 256, 256)
     """Filters of the 5 conv layers (D.4)."""
     cnn_kernels: tuple[int, ...] = (5, 3, 3, 3, 4)
@@ -130,12 +133,17 @@ class FNVAEConfig:
             raise ValueError("mask_warmup_steps and mask_anneal_steps must be >= 0")
         if self.latent_dim < 1 or self.smooth_window < 1:
             raise ValueError("latent_dim and smooth_window must be >= 1")
+        if self.theta_s_dim < 1 or self.theta_r_dim < 1:
+            raise ValueError(f"theta sizes must be >= 1, got theta_s_dim={self.theta_s_dim}, "
+                             f"theta_r_dim={self.theta_r_dim}")
 
     @classmethod
     def tiny(cls, **overrides: object) -> FNVAEConfig:
         """Small sizes for tests and CPU smoke runs (same structure, a few thousand weights)."""
         small = cls(
             latent_dim=6,
+            theta_s_dim=4,
+            theta_r_dim=4,
             cnn_filters=(4, 8, 8, 16, 16),
             inference_hidden=32,
             lstm_hidden=32,
@@ -153,7 +161,8 @@ PRESETS: dict[str, FNVAEConfig] = {"paper": FNVAEConfig(), "tiny": FNVAEConfig.t
 
 @dataclass(frozen=True)
 class ModelDims:
-    """Sizes the env decides, resolved from an `EnvSpec` (never from the config alone)."""
+    """The model's sizes: what the env decides, resolved from an `EnvSpec`, and the config's θ
+    sizes."""
 
     pixels: bool
     """Stacked frames (True) or the symbolic state (False)."""
@@ -179,17 +188,13 @@ def resolve_dims(spec: EnvSpec, config: FNVAEConfig) -> ModelDims:
         expected = (spec.frame_stack, spec.image_size, spec.image_size, 3)
         if tuple(spec.obs_shape) != expected:
             raise ValueError(f"pixel EnvSpec obs_shape {spec.obs_shape}, expected {expected}")
-    p = config.theta_s_dim if config.theta_s_dim is not None else max(1, len(spec.theta_s_names))
-    q = config.theta_r_dim if config.theta_r_dim is not None else max(1, len(spec.theta_r_names))
-    if p < 1 or q < 1:
-        raise ValueError(f"theta sizes must be >= 1, got theta_s_dim={p}, theta_r_dim={q}")
     return ModelDims(
         pixels=spec.pixels,
         obs_shape=tuple(spec.obs_shape),
         state_dim=config.latent_dim if spec.pixels else spec.state_dim,
         action_dim=spec.action_dim,
-        theta_s_dim=p,
-        theta_r_dim=q,
+        theta_s_dim=config.theta_s_dim,
+        theta_r_dim=config.theta_r_dim,
         frame_stack=spec.frame_stack if spec.pixels else 1,
         image_size=spec.image_size if spec.pixels else 0,
     )

@@ -93,9 +93,11 @@ class RewardDecoder(_GaussianReward):
         actions: torch.Tensor,
         theta_r: torch.Tensor,
         masks: dict[str, torch.Tensor],
+        valid: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
+        """valid `(...)` bool: rows with a real action, not padding (None: all)."""
         s = self.states_in(states, masks["s_to_r"][..., 0, :])
-        a = self.actions_in(actions, masks["a_to_r"][..., 0, :])
+        a = self.actions_in(actions, masks["a_to_r"][..., 0, :], valid)
         x = torch.cat([s, a, theta_r], -1)
         return self.head(x)
 

@@ -54,7 +54,10 @@ class FactoredMLP(nn.Module):
             bound = 1.0 / math.sqrt(weight.shape[1])
             nn.init.uniform_(weight, -bound, bound)
 
-    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    def forward(
+        self, x: torch.Tensor, mask: torch.Tensor, valid: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """valid `(N,)` bool: rows whose inputs count for the running means (None: all)."""
         per_row = mask.dim() == 3 and mask.shape[0] == x.shape[0]
         if x.shape[-1] != self.in_dim or mask.shape[-2:] != (self.children_count, self.in_dim) or (
             mask.dim() != 2 and not per_row
@@ -63,7 +66,7 @@ class FactoredMLP(nn.Module):
                 f"FactoredMLP got x {tuple(x.shape)} and mask {tuple(mask.shape)}, expected "
                 f"(N, {self.in_dim}) and ([N,] {self.children_count}, {self.in_dim})"
             )
-        masked = self.inputs(x.unsqueeze(1), mask)  # (N, children, in): child i's parents
+        masked = self.inputs(x.unsqueeze(1), mask, valid)  # (N, children, in): i's parents
         h = F.elu(torch.einsum("nci,cih->nch", masked, self.w1) + self.b1)
         h = F.elu(torch.einsum("nch,chk->nck", h, self.w2) + self.b2)
         return torch.einsum("nch,cho->nco", h, self.w3) + self.b3
@@ -82,12 +85,14 @@ class FactoredGaussian(nn.Module):
         self.net = FactoredMLP(children, in_dim, hidden, 2)
 
     def forward(
-        self, parents: torch.Tensor, mask: torch.Tensor
+        self, parents: torch.Tensor, mask: torch.Tensor, valid: torch.Tensor | None = None
     ) -> tuple[torch.Tensor, torch.Tensor]:
+        """valid `(...)` bool: rows whose parents are real values (see `MaskedInput`)."""
         lead = parents.shape[:-1]
         if mask.dim() > 2:
             mask = mask.expand(*lead, *mask.shape[-2:]).reshape(-1, *mask.shape[-2:])
-        out = self.net(parents.reshape(-1, parents.shape[-1]), mask)
+        rows = None if valid is None else valid.expand(lead).reshape(-1)
+        out = self.net(parents.reshape(-1, parents.shape[-1]), mask, rows)
         mean, raw_std = out[..., 0], out[..., 1]
         std = bounded_log_std(raw_std).exp()
         return mean.reshape(*lead, -1), std.reshape(*lead, -1)
@@ -111,7 +116,9 @@ class FactoredDynamics(nn.Module):
         a_prev: torch.Tensor,
         theta_s: torch.Tensor,
         masks: dict[str, torch.Tensor],
+        valid: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
+        """valid `(...)` bool: rows with a real s_{t-1} (an episode's first has zeros)."""
         parents = torch.cat([s_prev, a_prev, theta_s], dim=-1)
         mask = torch.cat([masks["s_to_s"], masks["a_to_s"], masks["theta_s_to_s"]], dim=-1)
-        return self.gaussian(parents, mask)
+        return self.gaussian(parents, mask, valid)

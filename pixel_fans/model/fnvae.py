@@ -19,7 +19,7 @@ from torch import nn
 
 from pixel_fans.encoders import ConvEncoder, IdentityEncoder
 from pixel_fans.envs.spec import EnvSpec
-from pixel_fans.model.batch import check_batch, shift_previous
+from pixel_fans.model.batch import check_batch, shift_previous, valid_actions
 from pixel_fans.model.change_factors import ChangeFactors
 from pixel_fans.model.config import FNVAEConfig, resolve_dims
 from pixel_fans.model.decoders import (
@@ -115,8 +115,9 @@ class FNVAE(nn.Module):
 
     @torch.no_grad()
     def fit_normalization(self, batch: Mapping[str, torch.Tensor]) -> None:
-        """Set the normalisation from a batch's rewards (and states, in symbolic mode)."""
-        r = batch["reward"].float()
+        """Set the normalisation from a batch's rewards (and states, in symbolic mode); an
+        episode's final padded reward is not one."""
+        r = batch["reward"].float()[valid_actions(batch)]
         obs = None if self.dims.pixels else batch["obs"].float().flatten(0, -2)
         self.set_normalization(
             r.mean().item(), r.std().item() if r.numel() > 1 else 1.0,
@@ -178,11 +179,12 @@ class FNVAE(nn.Module):
 
     def transition(
         self, s_prev: torch.Tensor, a_prev: torch.Tensor, theta_s: torch.Tensor,
-        masks: Masks | None = None,
+        masks: Masks | None = None, valid: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """p_γ^o(s_t | s_{t-1}, a_{t-1}, θ^s; C^{s→s}, C^{a→s}, C^{θs→s}) → mean, std `(..., d)`."""
+        """p_γ^o(s_t | s_{t-1}, a_{t-1}, θ^s; C^{s→s}, C^{a→s}, C^{θs→s}) → mean, std `(..., d)`;
+        valid `(...)` bool: rows with a real s_{t-1} (None: all)."""
         masks = self.masks.sample() if masks is None else masks
-        return self.dynamics(s_prev, a_prev, theta_s, masks)
+        return self.dynamics(s_prev, a_prev, theta_s, masks, valid)
 
     def decode(self, states: torch.Tensor, masks: Masks | None = None) -> torch.Tensor:
         """p_α1(o | c^{s→o} ⊙ s): frames `(..., k, H, W, 3)` in [-0.5, 0.5] or states `(..., d)`."""
@@ -202,11 +204,12 @@ class FNVAE(nn.Module):
 
     def reward(
         self, states: torch.Tensor, actions: torch.Tensor, theta_r: torch.Tensor,
-        masks: Masks | None = None,
+        masks: Masks | None = None, valid: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """p_β1: mean, std of r_t (normalised units) from (c^{s→r} ⊙ s_t, c^{a→r} ⊙ a_t, θ^r_t)."""
+        """p_β1: mean, std of r_t (normalised units) from (c^{s→r} ⊙ s_t, c^{a→r} ⊙ a_t, θ^r_t);
+        valid `(...)` bool: rows with a real action (None: all)."""
         return self.reward_decoder(states, actions, theta_r,
-                                   self.masks.sample() if masks is None else masks)
+                                   self.masks.sample() if masks is None else masks, valid)
 
     def predict_reward(
         self, states: torch.Tensor, actions: torch.Tensor, next_actions: torch.Tensor,
@@ -226,8 +229,10 @@ class FNVAE(nn.Module):
         carry_has_state = carry.has_state
         factors, carry = self.infer_factors(features, prev_action, prev_reward, is_first,
                                             change_point, carry, sample)
+        # The filtered θ^s, not the segment-held one: the held value is the posterior at the
+        # segment's end, which acting cannot know yet.
         states, carry_out = self.infer_states(features, prev_action, prev_reward, is_first,
-                                              factors.theta_s, carry, sample)
+                                              factors.theta_s_filtered, carry, sample)
         prev_state = shift_previous(states.sample, is_first, carry.state)
         has_prev = torch.ones_like(is_first)
         has_prev[:, 0] = carry_has_state
@@ -272,13 +277,10 @@ class FNVAE(nn.Module):
         masks = {key: self.masks.binary(key) for key in self.masks.specs}
         out, carry = self._infer(obs.unsqueeze(1), prev_action[:, None], prev_reward[:, None],
                                  is_first[:, None], change_point[:, None], carry, False, masks)
-        parts = self.change_factors.kl_parts(out.factors, masks)
         result = StepOutput(
             state=out.states.mean[:, 0],
             theta_s=out.factors.theta_s_mean[:, 0],
             theta_r=out.factors.theta_r_mean[:, 0],
-            theta_s_prior=parts["theta_s"][2][:, 0],
-            theta_r_prior=parts["theta_r"][2][:, 0],
         )
         return result, carry._replace(action=prev_action, reward=raw_reward)
 

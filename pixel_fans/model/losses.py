@@ -18,9 +18,10 @@ carries the masks' gradient from the rec and KL terms that read them (`GraphMask
 contrast_surrogate`), already weighted.
 
 Scales: likelihood terms sum over the dimensions of one step (pixels: k·H·W·3 values) and average
-over the steps they apply to; θ KLs sum over dimensions and over the steps that pay them, divided
-by B·T (a per-step rate, so a segment pays once); `smooth` averages over the B·(T-1) step pairs;
-`sparse` is the plain weighted L1 over mask probabilities, once per update.
+over the steps they apply to (the reward terms skip an episode's final row, whose action and
+reward are padding: `batch.valid_actions`); θ KLs sum over dimensions and over the steps that pay
+them, divided by B·T (a per-step rate, so a segment pays once); `smooth` averages over the
+B·(T-1) step pairs; `sparse` is the plain weighted L1 over mask probabilities, once per update.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from typing import TYPE_CHECKING
 
 import torch
 
+from pixel_fans.model.batch import valid_actions
 from pixel_fans.model.types import SequenceOutput
 
 if TYPE_CHECKING:
@@ -107,6 +109,7 @@ def compute_terms(
     s, theta_s, theta_r = states.sample, factors.theta_s, factors.theta_r
     has_next = torch.zeros_like(is_first)
     has_next[:, :-1] = ~is_first[:, 1:]
+    acted = valid_actions(batch)  # an episode's final row holds padding, not an action
     terms: dict[str, torch.Tensor] = {}
     contrast = model.masks.contrasting
     surrogates: list[torch.Tensor] = []
@@ -120,7 +123,8 @@ def compute_terms(
             surrogates.extend(model.masks.contrast_surrogate(key, loss, masks[key], valid,
                                                              weight * share) for key in keys)
 
-    prior_mean, prior_std = model.transition(out.prev_state, out.prev_action, theta_s, masks)
+    prior_mean, prior_std = model.transition(out.prev_state, out.prev_action, theta_s, masks,
+                                             out.has_prev_state)
     next_mean, next_std = model.predict_next_state(s[:, :-1], action[:, :-1], theta_s[:, :-1])
     if dims.pixels:
         target = batch["obs"].to(s.dtype).div(255.0).sub(0.5)
@@ -148,15 +152,15 @@ def compute_terms(
         nll = gaussian_nll(s[:, 1:], next_mean, next_std).sum(-1)
         terms["pred_dyn"] = _masked_mean(nll, has_next[:, :-1])
 
-    reward_mean, reward_std = model.reward(s, action, theta_r, masks)
+    reward_mean, reward_std = model.reward(s, action, theta_r, masks, acted)
     rec_rw = gaussian_nll(reward, reward_mean, reward_std)
-    judge(("s_to_r", "a_to_r"), rec_rw.unsqueeze(-1), torch.ones_like(is_first), cfg.k_rec)
-    terms["rec_rw"] = rec_rw.mean()
+    judge(("s_to_r", "a_to_r"), rec_rw.unsqueeze(-1), acted, cfg.k_rec)
+    terms["rec_rw"] = _masked_mean(rec_rw, acted)
     next_mean, next_std = model.predict_reward(
         s[:, :-1], action[:, :-1], action[:, 1:], theta_r[:, :-1]
     )
     nll = gaussian_nll(reward[:, 1:], next_mean, next_std)
-    terms["pred_rw"] = _masked_mean(nll, has_next[:, :-1])
+    terms["pred_rw"] = _masked_mean(nll, has_next[:, :-1] & acted[:, 1:])
 
     parts = model.change_factors.kl_parts(factors, masks)
     for name, (mean_q, std_q, mean_p, std_p) in parts.items():

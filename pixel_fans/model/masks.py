@@ -132,10 +132,18 @@ class MaskedInput(nn.Module):
         """Stop moving x̄ (the graph is fixed from now on)."""
         self.tracking.fill_(False)
 
-    def forward(self, x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    def forward(
+        self, x: torch.Tensor, mask: torch.Tensor, valid: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """valid: bool over x's leading dims, the rows whose values are real inputs (others,
+        e.g. the zero stand-in for a missing previous state, stay out of x̄); None: all."""
         if self.training and bool(self.tracking):
             with torch.no_grad():
-                self.mean.lerp_(x.reshape(-1, x.shape[-1]).mean(0).to(self.mean), self.momentum)
+                rows = x.reshape(-1, x.shape[-1])
+                if valid is not None:
+                    rows = rows[valid.reshape(-1)]
+                if rows.shape[0]:
+                    self.mean.lerp_(rows.mean(0).to(self.mean), self.momentum)
         # A copy: a later call in the same forward pass moves the buffer in place.
         return x * mask + (1.0 - mask) * self.mean.clone()
 

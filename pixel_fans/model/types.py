@@ -68,6 +68,9 @@ class FactorOutput:
     """`(B, T, p)` filtered posterior mean of θ^s at each step (history up to t only)."""
     theta_r_mean: torch.Tensor
     """`(B, T, q)` filtered posterior mean of θ^r."""
+    theta_s_filtered: torch.Tensor
+    """`(B, T, p)` θ^s drawn from each step's filtered posterior (its mean in eval mode): what
+    the state posterior is conditioned on, in training as when acting (history up to t only)."""
     tracks: dict[str, FactorTrack]
     """Per inference group (`s`, `r`, or `sr` when mixed): the filtered posterior in full."""
     kl_rows: torch.Tensor
@@ -116,10 +119,6 @@ class StepOutput:
     """`(B, p)` filtered posterior mean of θ^s given the history up to this step."""
     theta_r: torch.Tensor
     """`(B, q)` filtered posterior mean of θ^r."""
-    theta_s_prior: torch.Tensor
-    """`(B, p)` CF-dynamics prediction of this segment's θ^s from θ_{m-1} (Alg. A2 l. 15)."""
-    theta_r_prior: torch.Tensor
-    """`(B, q)` CF-dynamics prediction of this segment's θ^r."""
 
 
 @dataclass
