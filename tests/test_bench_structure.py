@@ -5,17 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 
-from pixel_fans.bench.ci_baseline import ci_baseline, f1_score
-from pixel_fans.bench.structure import (
-    SCORED_MASKS,
-    collect,
-    evaluate_model,
-    main,
-    sequences,
-    train_model,
-)
+from pixel_fans.bench.ci_baseline import ci_baseline, f1_score, mask_f1
+from pixel_fans.bench.structure import SHOWN_MASKS, main, score_process
+from pixel_fans.envs import make_env
+from pixel_fans.envs.generated import CHANGES, GeneratedFNMDP
 
 
 def test_f1_on_hand_made_masks() -> None:
@@ -28,6 +22,8 @@ def test_f1_on_hand_made_masks() -> None:
     assert f1_score(pred, true) == pytest.approx(4 / 6)
     with pytest.raises(ValueError, match="shapes differ"):
         f1_score(np.zeros((2, 2)), true)
+    # C^{θs→s} is scored by the states any θ^s dimension touches, whatever θ's size
+    assert mask_f1("theta_s->s", np.array([[0, 1, 0], [0, 0, 0]]), np.array([[1], [0]])) == 1.0
 
 
 def _linear_system(seed: int) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray]:
@@ -59,36 +55,47 @@ def test_baseline_recovers_a_linear_graph_exactly() -> None:
         np.testing.assert_array_equal(found[key], value, err_msg=key)
 
 
-def test_training_windows_keep_the_episode_boundary() -> None:
-    data = collect(4, seed=1, episode_length=12)
-    batch = sequences(data, np.array([0, 2]), window=5)
-    assert batch["obs"].shape == (2, 10, data.spec.state_dim)
-    assert batch["is_first"][0].nonzero().flatten().tolist() == [0, 5]
-    # the second half starts episode start+1 at its first step
-    assert torch.equal(batch["obs"][1, 5], torch.from_numpy(data.obs[3, 0]))
-    assert torch.equal(batch["obs"][0, :5], torch.from_numpy(data.obs[0, 7:]))
+def test_generated_processes_differ_keep_distractors_out_and_change_as_told() -> None:
+    graphs = []
+    for seed in range(3):
+        env, spec = make_env("generated_fnmdp", seed=0, size="large", process_seed=seed,
+                             change=CHANGES[seed])
+        process = env.unwrapped
+        assert isinstance(process, GeneratedFNMDP) and spec.change_kind == CHANGES[seed]
+        graph = process.true_graph()
+        core = spec.state_dim - process.distractors
+        assert not graph["s->s"][:core, core:].any() and not graph["s->r"][0, core:].any()
+        assert set(process.true_s_min()) <= set(range(core))
+        assert graph["theta_s->s"].any(0).all() and graph["s->r"].any()
+        graphs.append(graph["s->s"])
+        env.close()
+    assert not np.array_equal(graphs[0], graphs[1])
+    env, _ = make_env("generated_fnmdp", seed=0, change="within_episode")
+    env.reset()
+    winds = [env.step(np.zeros(2))[-1]["theta"]["theta_s0"] for _ in range(25)]
+    assert len(set(winds)) == 3  # blocks of 10 global steps: 0-9, 10-19, 20-24
+    env.close()
 
 
-def test_tiny_benchmark_runs_and_prints_the_table(capsys: pytest.CaptureFixture[str]) -> None:
-    data = collect(6, seed=0, episode_length=15)
-    assert data.obs.shape == (6, 15, 6) and data.theta_s.shape == (6, 1)
-    assert data.true_s_min == (0, 1, 3, 4)
-    model, updates, _ = train_model(data, updates=3, minutes=1.0, seed=0, window=8, log=False)
-    assert updates == 3
-    result = evaluate_model(model, data)
-    assert set(result.f1) == set(SCORED_MASKS)
-    assert all(0.0 <= value <= 1.0 for value in result.f1.values())
-    assert 0.0 <= result.r_theta_s <= 1.0 and 0.0 <= result.r_theta_r <= 1.0
-    assert set(result.s_min) <= set(range(6))
-
-    report = main(["--updates", "3", "--episodes", "6", "--episode-length", "15", "--window", "8"])
+def test_tiny_benchmark_scores_every_process_and_prints_the_table(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    report = main(["--processes", "2", "--sizes", "small", "--workers", "1", "--",
+                   "--preset", "debug"])
     assert capsys.readouterr().out.strip() == report.strip()
     lines = report.splitlines()
-    assert lines[0].startswith("synthetic_fnmdp: 6 episodes x 15 steps") and "3 updates" in lines[0]
-    assert lines[1].split() == ["mask", "FN-VAE", "F1", "CI-test", "F1", "goal"]
-    for line, key in zip(lines[2:7], SCORED_MASKS, strict=True):
-        fields = line.split()
-        assert fields[0] == key and all(0.0 <= float(v) <= 1.0 for v in fields[1:3])
-    assert lines[7].startswith("|r| theta_s") and lines[8].startswith("|r| theta_r")
-    assert lines[9].startswith("s_min learned") and "true [0, 1, 3, 4]" in lines[9]
-    assert len(lines) == 10
+    assert lines[0].startswith("generated_fnmdp: 2 processes") and "--preset debug" in lines[0]
+    rows = [line.split() for line in lines[2:4]]
+    assert [row[:3] for row in rows] == [["small", "across_episode", "0"],
+                                         ["small", "within_episode", "1"]]
+    for row in rows:
+        for pair in row[3:8]:
+            assert all(0.0 <= float(v) <= 1.0 for v in pair.split("/"))
+    assert lines[4] == "small (2 processes): mean / worst, FN-VAE | CI test"
+    assert [line.split()[0] for line in lines[5:10]] == list(SHOWN_MASKS)
+    assert lines[-1].startswith("  s_min exact")
+
+
+def test_scores_come_from_the_trainers_initialisation() -> None:
+    score = score_process("small", 2, ("--preset", "debug"))
+    assert score.change == "continuous" and set(score.f1) == set(SHOWN_MASKS)
+    assert 0.0 <= score.r_theta_s <= 1.0 and 0.0 <= score.r_theta_r <= 1.0

@@ -110,26 +110,31 @@ def parent_test(
 
 
 def ci_baseline(
-    obs: np.ndarray, action: np.ndarray, reward: np.ndarray, seed: int = 0
+    obs: np.ndarray, action: np.ndarray, reward: np.ndarray, seed: int = 0,
+    segment: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
     """Masks found by the regression CI test: obs `(N, H, d)`, action `(N, H, m)`, reward `(N, H)`.
 
     Transitions are (s(t), a(t)) → s(t+1) within an episode; the reward r(t) is scored against
-    s(t), a(t). Returns 0/1 int masks "s->s" `(d, d)`, "a->s" `(d, m)`, "theta_s->s" `(d, 1)`,
-    "s->r" `(1, d)`, "a->r" `(1, m)`, rows children.
+    s(t), a(t). segment `(N, H)` int: the surrogate for θ of each step's transition (ids from 0;
+    default the episode index, Proposition 4's across-episode case). Returns 0/1 int masks
+    "s->s" `(d, d)`, "a->s" `(d, m)`, "theta_s->s" `(d, 1)`, "s->r" `(1, d)`, "a->r" `(1, m)`,
+    rows children.
     """
     n_ep, h, d = obs.shape
     m = action.shape[-1]
     rng = np.random.default_rng(seed)
+    if segment is None:
+        segment = np.repeat(np.arange(n_ep), h).reshape(n_ep, h)
     parents = np.concatenate([obs[:, :-1], action[:, :-1]], -1).reshape(-1, d + m)
     children = obs[:, 1:].reshape(-1, d)
-    episode = np.repeat(np.arange(n_ep), h - 1)
+    episode = np.unique(segment[:, :-1], return_inverse=True)[1].reshape(-1)
     s_s, a_s, th_s = np.zeros((d, d), int), np.zeros((d, m), int), np.zeros((d, 1), int)
     for i in range(d):
         edges, theta_edge = parent_test(parents.astype(np.float64), children[:, i], episode, rng)
         s_s[i], a_s[i], th_s[i, 0] = edges[:d], edges[d:], theta_edge
     r_inputs = np.concatenate([obs, action], -1).reshape(-1, d + m).astype(np.float64)
     r_edges, _ = parent_test(r_inputs, reward.reshape(-1).astype(np.float64),
-                             np.repeat(np.arange(n_ep), h), rng)
+                             np.unique(segment, return_inverse=True)[1].reshape(-1), rng)
     return {"s->s": s_s, "a->s": a_s, "theta_s->s": th_s,
             "s->r": r_edges[None, :d].astype(int), "a->r": r_edges[None, d:].astype(int)}

@@ -91,11 +91,14 @@ def main() -> None:
     parser.add_argument("--sequence-length", type=int,
                         help="length of the model's training sequences (default: preset's)")
     parser.add_argument("--model-batch", type=int, help="sequences per batch (default: preset's)")
+    parser.add_argument("--model-burn-in", type=int,
+                        help="burn-in slots before each training window (default: preset's)")
     parser.add_argument("--steps", type=int, nargs="+", default=list(STEPS_IN_EPISODE),
                         help="steps within the episode to report")
     args = parser.parse_args()
     values = preset_defaults(args.preset)
-    for name in ("init_episodes", "init_updates", "sequence_length", "model_batch"):
+    for name in ("init_episodes", "init_updates", "sequence_length", "model_batch",
+                 "model_burn_in"):
         if getattr(args, name) is not None:
             values[name] = getattr(args, name)
     torch.set_num_threads(1)

@@ -114,6 +114,11 @@ TASKS: dict[str, TaskEntry] = {
                   "θ^s (D) and θ^r (R), across episodes, known graph",
                   "θ^s_i = sin(0.5 i), θ^r_i = cos(0.3 i); r tracks a θ^r-dependent target",
                   50, False, "pixel_fans"),
+        TaskEntry("generated_fnmdp", "generated:GeneratedFNMDP",
+                  "θ^s (D) and θ^r (R), a random process per process_seed, known graph",
+                  "across episodes, within episodes or continuous (change=); see "
+                  "envs/generated.py", 50, False, "pixel_fans",
+                  options=("size", "change", "process_seed", "noise_std", "reward_noise_std")),
     )
 }
 

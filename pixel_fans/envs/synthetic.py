@@ -124,12 +124,7 @@ class SyntheticFNMDP(NonStationaryEnv):
             raise ValueError(f"noise must be >= 0, got {noise_std}, {reward_noise_std}")
         d, m, p = state_dim, action_dim, theta_s_dim
         rng = np.random.default_rng(structure_seed)
-        if (d, m, p) == (6, 2, 1):
-            graph = {"s->s": DEFAULT_S_TO_S, "a->s": DEFAULT_A_TO_S,
-                     "theta_s->s": DEFAULT_THETA_TO_S, "s->r": DEFAULT_S_TO_R,
-                     "a->r": DEFAULT_A_TO_R}
-        else:
-            graph = _random_graph(d, m, p, rng)
+        graph = self._draw_graph(d, m, p, rng)
         self._graph = {key: value.astype(np.int64) for key, value in graph.items()}
         self._graph["theta_s->theta_s"] = np.eye(p, dtype=np.int64)
         self._graph["theta_r->theta_r"] = np.eye(1, dtype=np.int64)
@@ -144,21 +139,11 @@ class SyntheticFNMDP(NonStationaryEnv):
         self.noise_std = float(noise_std)
         self.reward_noise_std = float(reward_noise_std)
 
+        self._draw_mechanisms(rng)
         self.state_names = tuple(f"s{k}" for k in range(d))
         theta_s_names = tuple(f"theta_s{j}" for j in range(p))
-        schedules = (
-            FactorSchedule(
-                theta_s_names, ACROSS_EPISODE,
-                lambda i, t, _rng: {n: math.sin(THETA_S_FREQ * i + j)
-                                    for j, n in enumerate(theta_s_names)},
-                "θ^s_{j,i} = sin(0.5 i + j)",
-            ),
-            FactorSchedule(("theta_r",), ACROSS_EPISODE,
-                           lambda i, t, _rng: {"theta_r": math.cos(THETA_R_FREQ * i)},
-                           "θ^r_i = cos(0.3 i)"),
-        )
         super().__init__(
-            schedules=schedules,
+            schedules=self._schedules(theta_s_names),
             theta_s_names=theta_s_names,
             theta_r_names=("theta_r",),
             episode_length=episode_length,
@@ -169,6 +154,40 @@ class SyntheticFNMDP(NonStationaryEnv):
         )
         self._s = np.zeros(d)
         self._colours = (64 + 191 * np.random.default_rng(1).random((d, 3))).astype(np.uint8)
+
+    # --- what a process is made of (hooks for `generated.GeneratedFNMDP`) ---------------------
+
+    def _draw_graph(self, d: int, m: int, p: int,
+                    rng: np.random.Generator) -> dict[str, np.ndarray]:
+        """The masks over states, actions and reward: the default graph, else a random one."""
+        if (d, m, p) == (6, 2, 1):
+            return {"s->s": DEFAULT_S_TO_S, "a->s": DEFAULT_A_TO_S,
+                    "theta_s->s": DEFAULT_THETA_TO_S, "s->r": DEFAULT_S_TO_R,
+                    "a->r": DEFAULT_A_TO_R}
+        return _random_graph(d, m, p, rng)
+
+    def _draw_mechanisms(self, rng: np.random.Generator) -> None:
+        """Extra mechanism parameters drawn after the weights (none here)."""
+
+    def _schedules(self, theta_s_names: tuple[str, ...]) -> tuple[FactorSchedule, ...]:
+        """θ^s_{j,i} = sin(0.5 i + j) and θ^r_i = cos(0.3 i), across episodes."""
+        return (
+            FactorSchedule(
+                theta_s_names, ACROSS_EPISODE,
+                lambda i, t, _rng: {n: math.sin(THETA_S_FREQ * i + j)
+                                    for j, n in enumerate(theta_s_names)},
+                "θ^s_{j,i} = sin(0.5 i + j)",
+            ),
+            FactorSchedule(("theta_r",), ACROSS_EPISODE,
+                           lambda i, t, _rng: {"theta_r": math.cos(THETA_R_FREQ * i)},
+                           "θ^r_i = cos(0.3 i)"),
+        )
+
+    def _pre_activation(
+        self, state: np.ndarray, action: np.ndarray, theta_s: np.ndarray
+    ) -> np.ndarray:
+        """The argument of the transition's tanh: additive in the masked parents."""
+        return state @ self._w_s.T + action @ self._w_a.T + theta_s @ self._w_theta.T + self._bias
 
     # --- the true model -------------------------------------------------------------------------
 
@@ -184,8 +203,7 @@ class SyntheticFNMDP(NonStationaryEnv):
         self, state: np.ndarray, action: np.ndarray, theta_s: np.ndarray
     ) -> np.ndarray:
         """E[s' | s, a, θ^s]: `(..., d)`, `(..., m)`, `(..., p)` -> `(..., d)` (noise-free f)."""
-        pre = state @ self._w_s.T + action @ self._w_a.T + theta_s @ self._w_theta.T + self._bias
-        return np.tanh(pre)
+        return np.tanh(self._pre_activation(state, action, theta_s))
 
     def reward_mean(self, state: np.ndarray, action: np.ndarray, theta_r: np.ndarray) -> np.ndarray:
         """E[r | s, a, θ^r]: `(..., d)`, `(..., m)`, `(..., 1)` -> `(...)` (noise-free h)."""
