@@ -57,7 +57,8 @@ class TrainConfig:
     """Ablation: one CF inference encoder for a mixed θ instead of separate θ^s and θ^r."""
     sparsity_weight: float = 0.1
     """k4, the weight of the masks' L1 term (D.4: 0.1). On the synthetic bench 1.0, with a mask
-    warm-up, recovers the true graph where 0.1 leaves proxy edges (README, bench.structure)."""
+    warm-up, recovered the true graph of synthetic_fnmdp where 0.1 left proxy edges
+    (docs/measurements.md); docs/structure.md measures recipes on generated processes."""
     mask_warmup_updates: int = 0
     """Initialisation updates under fixed dense masks before the graph is learned (0: the
     paper, from the first update)."""
