@@ -153,8 +153,10 @@ class Trainer:
                 self.step += 1
                 done, first = terminated or truncated, False
                 obs, info = next_obs, next_info
-            scratch.add_final(obs, theta_true=theta_vector(spec, info), theta_s=blank["theta_s"],
-                              theta_r=blank["theta_r"], latent_state=blank["latent_state"])
+            scratch.add_final(obs, theta_true=theta_vector(spec, info),
+                              change_point=change_point(spec, False, int(info["global_step"])),
+                              theta_s=blank["theta_s"], theta_r=blank["theta_r"],
+                              latent_state=blank["latent_state"])
             rows.append((obs, np.zeros(spec.action_dim, np.float32), 0.0, False, False, info))
             episodes.append(rows)
             self.episodes += 1
@@ -163,9 +165,9 @@ class Trainer:
         self._fill_replay(episodes)
 
     def _fit_model(self, scratch: ReplayBuffer) -> None:
-        """Alg. A2 line 5. The random episodes carry no θ yet: every `RELABELS`-th of the
-        updates, the model being fitted labels them with its own θ chain first, so that its
-        windows start from a θ_{m-1} as acting's steps do (`model_training`)."""
+        """Alg. A2 line 5. The random episodes carry no θ yet: `RELABELS` times, evenly over the
+        updates, the model being fitted labels them with its own θ chain, so that its windows
+        start from a θ_{m-1} as acting's steps do (`model_training`)."""
         assert self.model is not None and self.updater is not None
         config = self.config
         length = min(config.sequence_length, len(scratch))

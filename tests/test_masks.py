@@ -191,6 +191,22 @@ def test_parent_means_move_while_the_graph_is_learned_and_stop_once_frozen() -> 
     assert torch.equal(inputs.mean, moved)
 
 
+def test_parent_means_leave_out_the_placeholders_of_missing_parents() -> None:
+    """Rows with no previous segment hold zeros for θ_{m-1}: they must not pull the mean that
+    stands in for a blocked θ_{m-1} parent towards 0."""
+    model = make_model(False).train()
+    dynamics = model.change_factors.dynamics_s
+    inputs = dynamics.gaussian.net.inputs
+    theta_prev = torch.full((6, 4), 2.0)
+    has_prev = torch.tensor([True, True, True, False, False, False])
+    theta_prev[~has_prev] = 0.0
+    dynamics(theta_prev, has_prev, torch.ones(4, 4))
+    expected = inputs.momentum * 2.0  # one step of the running mean from 0 towards 2
+    assert torch.allclose(inputs.mean, torch.full((4,), expected))
+    dynamics(torch.zeros(2, 4), torch.zeros(2, dtype=torch.bool), torch.ones(4, 4))
+    assert torch.allclose(inputs.mean, torch.full((4,), expected))  # nothing real: unmoved
+
+
 def test_contrast_gradient_is_the_loss_gap_between_steps_with_and_without_the_edge() -> None:
     model = make_model(False, mask_gradient="contrast")
     model.train()
