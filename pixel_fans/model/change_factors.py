@@ -120,8 +120,8 @@ class ChangeFactors(nn.Module):
                 return self._split(getattr(tracks["sr"], attr))
             return getattr(tracks["s"], attr), getattr(tracks["r"], attr)
 
-        step_s, _ = both("sample")
-        held_s, held_r = (hold(v, end) for v in both("sample"))
+        step_s, step_r = both("sample")
+        held_s, held_r = hold(step_s, end), hold(step_r, end)
         mean_s, mean_r = both("mean")
         last_s, last_r = both("last")
         prev_s, prev_r = both("last_prev")
