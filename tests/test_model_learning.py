@@ -60,7 +60,8 @@ def test_linear_gaussian_process_theta_tracks_and_masks_move_to_the_truth() -> N
     spec = EnvSpec("linear", False, (D,), D, tuple(f"x{i}" for i in range(D)), M, -1.0, 1.0, H,
                    ("w",), ("g",), "across_episode", H)
     config = FNVAEConfig.tiny(inference_hidden=64, lstm_hidden=64, cf_dynamics_hidden=32,
-                              dynamics_hidden=32, decoder_hidden=64, mask_anneal_steps=1000)
+                              dynamics_hidden=32, decoder_hidden=64, mask_anneal_steps=1000,
+                              theta_s_dim=1, theta_r_dim=1)  # one of each, chosen here
     model = FNVAE(spec, config)
     everything = np.arange(EPISODES - PER_SEQ + 1)
     model.fit_normalization(_sequences(data, everything))
