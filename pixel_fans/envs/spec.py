@@ -10,7 +10,7 @@ class EnvSpec:
     """Shapes, horizon and change factors of one built task.
 
     `make_env` returns it beside the env so that config is never mutated to carry what only the
-    env knows (DESIGN.md convention 1).
+    env knows (config is frozen once parsed).
     """
 
     task: str

@@ -3,7 +3,7 @@
 `FNVAEConfig` holds what a user chooses, the θ sizes included (the model never reads how many
 true factors a task has); `ModelDims` holds what the env decides (pixels or not, state and action
 sizes) beside them, resolved once from an `EnvSpec` by `resolve_dims` so that the config is
-never mutated (DESIGN.md convention 1).
+never mutated (config is frozen once parsed).
 """
 
 from __future__ import annotations
