@@ -174,7 +174,14 @@ class TrainConfig:
 
     @classmethod
     def from_json(cls, text: str) -> TrainConfig:
+        """The saved config; a `ValueError` for a run whose FN-VAE sized θ by the task's true
+        factors (saved before θ sizes were configuration), which this version cannot rebuild."""
         values: dict[str, Any] = json.loads(text)
+        if "theta_s_dim" not in values and (values.get("method") == "fans"
+                                            or values.get("pixels") is not False):
+            raise ValueError("this run was saved before θ sizes were configuration: its FN-VAE "
+                             "has one θ dimension per true factor, which this version never "
+                             "reads; start a new run")
         values.setdefault("input_clip", 0.0)  # saved before the clip existed: trained without
         names = {field.name for field in dataclasses.fields(cls)}
         return cls(**{key: value for key, value in values.items() if key in names})

@@ -147,7 +147,10 @@ def prepare_run(config: TrainConfig, overrides: Collection[str] = ()
         if not saved.is_file() or not checkpoint_paths(run_dir):
             raise UsageError(f"--resume {run_dir}: no run there (it needs config.json and "
                              "checkpoints/); start a new run without --resume")
-        resumed = TrainConfig.from_json(saved.read_text())
+        try:
+            resumed = TrainConfig.from_json(saved.read_text())
+        except ValueError as error:
+            raise UsageError(f"--resume {run_dir}: {error}") from error
         resumed = dataclasses.replace(resumed, resume=str(run_dir), run_dir=str(run_dir),
                                       **{name: getattr(config, name) for name in overrides})
         check_writable(run_dir)

@@ -28,7 +28,10 @@ def load_config(run_dir: Path) -> TrainConfig:
     path = run_dir / "config.json"
     if not path.is_file():
         raise RunDirError(f"{run_dir} holds no config.json: not a pixel_fans run directory")
-    return TrainConfig.from_json(path.read_text())
+    try:
+        return TrainConfig.from_json(path.read_text())
+    except ValueError as error:
+        raise RunDirError(f"{run_dir}: {error}") from error
 
 
 def restore_trainer(run_dir: Path, device: str = "auto") -> tuple[Trainer, Path]:

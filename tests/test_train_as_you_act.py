@@ -1,6 +1,7 @@
 """Train as you act: θ sizes from config, the θ chain and history a training window starts from,
 and the replay's θ relabelled by the model (real debug trainers on Half-Cheetah, real FN-VAE)."""
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +20,8 @@ from pixel_fans.model_training import (
     to_model_batch,
 )
 from pixel_fans.seeding import seed_everything
-from pixel_fans.trainer import Trainer
+from pixel_fans.train import main
+from pixel_fans.trainer import Trainer, run
 
 CPU = torch.device("cpu")
 CHEETAHS = ("half_cheetah_wind_aep", "half_cheetah_speed_aep", "half_cheetah_wind_speed_aep")
@@ -106,3 +108,19 @@ def test_relabelling_with_the_acting_model_reproduces_the_stored_theta(
     relabel_replay(trainer.model, replay, CPU, chunk=7)  # chunks join through the carry
     for key, values in before.items():
         np.testing.assert_allclose(replay.stored(key), values, atol=1e-5)
+
+
+def test_a_run_saved_before_theta_sizes_were_config_is_refused_in_one_line(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    config = debug_config(tmp_path, task="half_cheetah_wind_aep", pixels=False, total_steps=60)
+    run(config)
+    saved = tmp_path / "run" / "config.json"
+    values = json.loads(saved.read_text())
+    del values["theta_s_dim"], values["theta_r_dim"]  # as such runs wrote it
+    saved.write_text(json.dumps(values))
+    before = sorted(p.name for p in (tmp_path / "run").iterdir())
+    capsys.readouterr()
+    assert main(["--resume", str(tmp_path / "run"), "--total-steps", "120"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "saved before θ sizes were configuration" in lines[0]
+    assert sorted(p.name for p in (tmp_path / "run").iterdir()) == before
