@@ -126,15 +126,16 @@ def ci_baseline(
     rng = np.random.default_rng(seed)
     if segment is None:
         segment = np.repeat(np.arange(n_ep), h).reshape(n_ep, h)
+    segment = np.unique(segment, return_inverse=True)[1].reshape(n_ep, h)  # ids 0, 1, ...
     parents = np.concatenate([obs[:, :-1], action[:, :-1]], -1).reshape(-1, d + m)
     children = obs[:, 1:].reshape(-1, d)
-    episode = np.unique(segment[:, :-1], return_inverse=True)[1].reshape(-1)
+    episode = segment[:, :-1].reshape(-1)
     s_s, a_s, th_s = np.zeros((d, d), int), np.zeros((d, m), int), np.zeros((d, 1), int)
     for i in range(d):
         edges, theta_edge = parent_test(parents.astype(np.float64), children[:, i], episode, rng)
         s_s[i], a_s[i], th_s[i, 0] = edges[:d], edges[d:], theta_edge
     r_inputs = np.concatenate([obs, action], -1).reshape(-1, d + m).astype(np.float64)
     r_edges, _ = parent_test(r_inputs, reward.reshape(-1).astype(np.float64),
-                             np.unique(segment, return_inverse=True)[1].reshape(-1), rng)
+                             segment.reshape(-1), rng)
     return {"s->s": s_s, "a->s": a_s, "theta_s->s": th_s,
             "s->r": r_edges[None, :d].astype(int), "a->r": r_edges[None, d:].astype(int)}

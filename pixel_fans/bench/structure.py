@@ -97,9 +97,10 @@ def score_process(size: str, process_seed: int, argv: tuple[str, ...]) -> Proces
             graph, truth = trainer.model.graph(), process.true_graph()
             replay, spec = trainer.replay, trainer.spec
             horizon = spec.episode_length + 1  # an episode's slots: its H steps and o_H
-            arrays = {key: replay.stored(key).reshape(-1, horizon, *replay.stored(key).shape[1:])
-                      for key in ("obs", "action", "reward", "theta_s", "theta_r",
-                                  "theta_true")}
+            stored = {key: replay.stored(key) for key in ("obs", "action", "reward", "theta_s",
+                                                          "theta_r", "theta_true")}
+            arrays = {key: value.reshape(-1, horizon, *value.shape[1:])
+                      for key, value in stored.items()}
             global_step = np.arange(arrays["obs"].shape[0] * spec.episode_length).reshape(
                 -1, spec.episode_length)
             steps = slice(0, spec.episode_length)  # o_H has no action, so no transition out
