@@ -1,9 +1,9 @@
 """Evaluation episodes with the deterministic policy, on a separate env instance.
 
-A pixel_fans task's evaluation env first takes the training env's process state (episode index,
-global step, factor RNG), so evaluation faces the change factors the agent is about to face; the
-training env is not disturbed. A `gym:` env is reset with a seed derived from the evaluation's
-number, so evaluations repeat exactly across runs and resumes.
+The evaluation env first takes the training env's process state (episode index, global step,
+factor RNG), so evaluation faces the change factors the agent is about to face; the training env
+is not disturbed. A `gym:` env without a `state_dict()` of its own runs a process of its own,
+seeded at its first reset (`envs/process.py`).
 
 With a model, evaluation also says whether the inferred θ carries the true factors:
 `eval/theta_corr/<factor>` is the largest |Pearson r| between any inferred θ dimension (θ^s and
@@ -21,9 +21,9 @@ import gymnasium as gym
 import numpy as np
 
 from pixel_fans.acting import Percept, Perception, change_point
-from pixel_fans.envs.base import NonStationaryEnv
+from pixel_fans.envs.process import share_process
 from pixel_fans.envs.spec import EnvSpec
-from pixel_fans.seeding import derive_seed
+from pixel_fans.progress import GoalDistances, mean_metrics
 
 Policy = Callable[[Percept, np.ndarray], np.ndarray]
 """(percept, true θ) → action in [-1, 1]."""
@@ -43,21 +43,17 @@ def to_env_action(action: np.ndarray, space: gym.Space) -> np.ndarray:
 
 
 def evaluate(env: gym.Env, train_env: gym.Env, spec: EnvSpec, perception: Perception,
-             policy: Policy, episodes: int, seed: int, index: int,
-             video_path: Path | None = None) -> dict[str, float]:
-    """Mean return (and success where the task reports it) over `episodes` episodes."""
-    base = env.unwrapped
-    if isinstance(base, NonStationaryEnv):
-        base.load_state_dict(train_env.unwrapped.state_dict())  # type: ignore[attr-defined]
+             policy: Policy, episodes: int, video_path: Path | None = None) -> dict[str, float]:
+    """Mean return (and success and goal distances where the task reports them, `progress.py`)
+    over `episodes` episodes."""
+    share_process(train_env, env)
     perception.reset()
     returns, successes, frames = [], [], []
-    inferred, truths = [], []
+    inferred, truths, distances = [], [], []
+    distance = GoalDistances()
     assert isinstance(env.action_space, gym.spaces.Box)
     for episode in range(episodes):
-        if isinstance(base, NonStationaryEnv):
-            obs, info = env.reset()
-        else:
-            obs, info = env.reset(seed=derive_seed(seed, f"eval-{index}-{episode}"))
+        obs, info = env.reset()  # seeded at its first reset only, like the training env
         percept = perception.observe(obs, np.zeros(spec.action_dim), 0.0, True, True)
         total, success, done = 0.0, False, False
         while not done:
@@ -72,11 +68,14 @@ def evaluate(env: gym.Env, train_env: gym.Env, spec: EnvSpec, perception: Percep
                 frames.append(env.render())
             total += float(reward)
             success |= bool(info.get("success", False))
+            distance.update(info)
             done = terminated or truncated
             percept = perception.observe(obs, action, float(reward), False,
                                          change_point(spec, False, int(info["global_step"])))
         returns.append(total)
         successes.append(success)
+        distances.append(distance.metrics("eval"))
+        distance.reset()
     if video_path is not None and frames:
         from pixel_fans.viz.video import save_video
 
@@ -84,6 +83,7 @@ def evaluate(env: gym.Env, train_env: gym.Env, spec: EnvSpec, perception: Percep
     metrics = {"eval/return": float(np.mean(returns)), "eval/return_std": float(np.std(returns))}
     if "success" in info:
         metrics["eval/success"] = float(np.mean(successes))
+    metrics.update(mean_metrics(distances))
     if inferred:
         metrics.update(theta_correlations(spec, np.stack(inferred), np.stack(truths)))
     return metrics

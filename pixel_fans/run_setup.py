@@ -43,9 +43,7 @@ def resolve_device(name: str) -> torch.device:
 def resolve_pixels(config: TrainConfig) -> bool:
     """The observation mode: the flag, else the task's paper default (gym: tasks: symbolic)."""
     if config.task.startswith(GYM_PREFIX):
-        if config.pixels:
-            raise UsageError(f"{config.task} has no pixel observations here; drop --pixels")
-        return False
+        return bool(config.pixels)
     try:
         entry = get_task(config.task)
     except UnknownTask as error:

@@ -30,7 +30,7 @@ from pixel_fans.agent import SAC, ReplayBuffer, SACBatch, SACConfig
 from pixel_fans.checkpoint import checkpoint_paths, load_latest, save_checkpoint
 from pixel_fans.config import TrainConfig, save_config
 from pixel_fans.envs import make_env
-from pixel_fans.envs.base import NonStationaryEnv
+from pixel_fans.envs.process import load_process_state, process_state
 from pixel_fans.envs.registry import MissingSuite, parse_task_options
 from pixel_fans.envs.schedules import restore_rng, rng_state
 from pixel_fans.evaluation import evaluate, theta_vector, to_env_action
@@ -43,6 +43,7 @@ from pixel_fans.model_training import (
     relabel_replay,
     to_model_batch,
 )
+from pixel_fans.progress import GoalDistances
 from pixel_fans.run_logging import RunLogger
 from pixel_fans.run_setup import (
     UsageError,
@@ -105,6 +106,7 @@ class Trainer:
         self.last_eval: dict[str, float] = {}
         self.last_eval_step = -1
         self.logger: RunLogger | None = None
+        self.distances = GoalDistances()
 
     def _replay_buffer(self, capacity: int) -> ReplayBuffer:
         """A replay for this run: with a model, it also stores the inferred θ (and pixel latent
@@ -119,9 +121,9 @@ class Trainer:
     # --- the two phases --------------------------------------------------------------------
 
     def _reset_env(self) -> tuple[np.ndarray, dict[str, Any]]:
-        if isinstance(self.env.unwrapped, NonStationaryEnv):
-            return self.env.reset()
-        return self.env.reset(seed=derive_seed(self.config.seed, f"episode-{self.episodes}"))
+        """The next episode; the env seeded itself at its first reset (`make_env`'s seed), so
+        its process runs on across episodes, as gymnasium recommends."""
+        return self.env.reset()
 
     def initialise(self) -> None:
         """Alg. A2 lines 3-6: random episodes, the model learned on them, the graph fixed."""
@@ -329,6 +331,7 @@ class Trainer:
             self.policy_steps += 1
             episode_return += reward
             episode_success |= bool(next_info.get("success", False))
+            self.distances.update(next_info)
             length += 1
             done = terminated or truncated
             next_change = change_point(spec, False, int(next_info["global_step"]))
@@ -402,6 +405,8 @@ class Trainer:
                           stacklevel=2)  # one fixed text, so Python shows it once per run
         for name, value in info.get("theta", {}).items():
             values[f"theta_true/{name}"] = float(value)
+        values.update(self.distances.metrics("train"))
+        self.distances.reset()
         self._log(values)
 
     def _evaluate(self) -> None:
@@ -414,7 +419,7 @@ class Trainer:
             video.parent.mkdir(exist_ok=True)
         metrics = evaluate(self.eval_env, self.env, self.spec, self.eval_perception,
                            lambda percept, theta: self._act(percept, theta, True),
-                           config.eval_episodes, config.seed, self.evaluations, video)
+                           config.eval_episodes, video)
         self.evaluations += 1
         self.last_eval, self.last_eval_step = metrics, self.policy_steps
         self._log(metrics)
@@ -437,7 +442,6 @@ class Trainer:
 
     def payload(self, mid_episode: bool, finished: bool = False) -> dict[str, Any]:
         assert self.sac is not None and self.inputs is not None
-        env = self.env.unwrapped
         recorder = self.logger.recorder if self.logger is not None else None
         return {
             "config": self.config.to_json(),
@@ -447,7 +451,7 @@ class Trainer:
             "model": self.updater.state_dict() if self.updater is not None else None,
             "sac": self.sac.state_dict(), "inputs": self.inputs.state_dict(),
             "replay": self.replay.state_dict(), "perception": self.perception.state_dict(),
-            "env": env.state_dict() if isinstance(env, NonStationaryEnv) else None,
+            "env": process_state(self.env),
             "rng": rng_state(self.rng), "torch_rng": torch.get_rng_state(),
             "latest": dict(self.latest), "last_eval": dict(self.last_eval),
             "last_eval_step": self.last_eval_step,
@@ -474,7 +478,7 @@ class Trainer:
         self.replay.load_state_dict(state["replay"])
         self.perception.load_state_dict(state["perception"])
         if state["env"] is not None:
-            self.env.unwrapped.load_state_dict(state["env"])  # type: ignore[attr-defined]
+            load_process_state(self.env, state["env"])
         self.rng = restore_rng(state["rng"])
         torch.set_rng_state(state["torch_rng"])
         self.latest = {key: float(value) for key, value in state["latest"].items()}

@@ -1,5 +1,7 @@
 """Half-Cheetah tasks on the real MuJoCo simulator, and the base env's contract through them."""
 
+import math
+
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
@@ -209,3 +211,34 @@ def test_the_info_theta_is_the_wind_the_next_action_meets(task: str) -> None:
         expected = sch.wind_within(t) if task.endswith("wep") else sch.wind_continuous(t)
         assert applied == pytest.approx(expected)
         *_, info = env.step(np.zeros(6))
+
+
+ACROSS_EPISODE_FORMULAS = {  # C.1, written out here, not imported from the schedules
+    "half_cheetah_wind_aep": ("wind", lambda i: 10 + 10 * math.sin(0.5 * i)),
+    "half_cheetah_wind_aep_damping": (
+        "wind", lambda i: 10 + 3 * 1.01 ** (-math.ceil(i / 10)) * math.sin(0.5 * i)),
+    "half_cheetah_wind_aep_linear": ("wind", lambda i: 5 + 0.02 * abs(i - 1500)),
+    "half_cheetah_speed_aep": ("target_speed", lambda i: 1.5 + 1.5 * math.sin(0.2 * i)),
+}
+
+
+@pytest.mark.parametrize("task", sorted(ACROSS_EPISODE_FORMULAS))
+def test_across_episode_schedules_through_the_env(task: str) -> None:
+    name, formula = ACROSS_EPISODE_FORMULAS[task]
+    env, _ = make_env(task, seed=0)
+    seen = [env.reset()[1]["theta"][name] for _ in range(12)]
+    env.close()
+    assert seen == pytest.approx([formula(i) for i in range(12)])
+
+
+def test_schedule_values_at_chosen_episodes() -> None:
+    env, _ = make_env("half_cheetah_wind_speed_aep", seed=0, degree=0.3)
+    theta = [env.reset()[1]["theta"] for _ in range(4)]
+    env.close()
+    # f_w = 10 + 10 sin(0.3 i), v_g = 1.5 + 1.5 sin(0.3 i) at i = 3: sin(0.9) = 0.783327
+    assert theta[3] == pytest.approx({"wind": 17.83327, "target_speed": 2.674990}, abs=1e-5)
+    env, _ = make_env("half_cheetah_wind_aep_damping", seed=0)
+    winds = [env.reset()[1]["theta"]["wind"] for _ in range(12)]
+    env.close()
+    # i = 11: 10 + 3 · 1.01^-2 · sin(5.5) = 10 − 3 · 0.980296 · 0.705540
+    assert winds[11] == pytest.approx(7.925085, abs=1e-5)

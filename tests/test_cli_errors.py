@@ -36,8 +36,6 @@ class Case:
 CASES: dict[str, Case] = {
     "unknown_task": Case(("--task", "sawyer_pge"),
                          ("unknown task 'sawyer_pge'", "did you mean sawyer_peg")),
-    "pixels_on_gym": Case(("--task", "gym:Pendulum-v1", "--pixels"),
-                          ("gym:Pendulum-v1 has no pixel observations", "drop --pixels")),
     "image_size": Case(("--task", "sawyer_peg", "--pixels", "--image-size", "4"),
                        ("--image-size 4", "at least 8 px")),
     "frame_stack": Case(("--task", "sawyer_peg", "--pixels", "--frame-stack", "0"),
@@ -54,7 +52,7 @@ CASES: dict[str, Case] = {
                                 ("action space Discrete(2) is not a Box",)),
     "task_option_unknown": Case(("--task", "half_cheetah_wind_aep", "--task-options", "wnd=2"),
                                 ("half_cheetah_wind_aep has no option wnd",
-                                 "its options: wind_scale")),
+                                 "its options: degree, wind_scale, episode_length")),
     "task_option_not_pair": Case(("--task", SYMBOLIC, "--task-options", "wind_scale"),
                                  ("'wind_scale' is not KEY=VALUE",)),
     "gym_option_unknown": Case(("--task", "gym:Pendulum-v1", "--task-options", "gg=1"),

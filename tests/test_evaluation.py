@@ -1,6 +1,7 @@
 """`eval/theta_corr/<factor>`: whether the inferred θ carries a true change factor."""
 
 import numpy as np
+import pytest
 
 from pixel_fans.envs.registry import make_env
 from pixel_fans.evaluation import theta_correlations
@@ -29,3 +30,17 @@ def test_a_constant_float32_factor_counts_as_constant() -> None:
     wind = np.full((100, 1), 17.071, np.float32)  # its float32 std is 1.9e-6, not 0
     inferred = np.random.default_rng(0).standard_normal((100, 2)).astype(np.float32)
     assert theta_correlations(spec, inferred, wind) == {}
+
+
+def test_goal_distances_keep_each_episodes_final_and_smallest_value() -> None:
+    from pixel_fans.progress import GoalDistances, mean_metrics
+
+    distances = GoalDistances()
+    for value in (0.3, 0.1, 0.2):
+        distances.update({"peg_to_goal": value, "success": False, "x_velocity": 5.0})
+    first = distances.metrics("eval")
+    assert first == {"eval/peg_to_goal_final": 0.2, "eval/peg_to_goal_min": 0.1}
+    distances.reset()
+    distances.update({"peg_to_goal": 0.4})
+    assert mean_metrics([first, distances.metrics("eval")]) == pytest.approx(
+        {"eval/peg_to_goal_final": 0.3, "eval/peg_to_goal_min": 0.25})

@@ -23,7 +23,7 @@ from pixel_fans.envs.schedules import (
     minitaur_mass_within,
 )
 
-VARIANTS = ("mass_cont", "mass_wep", "mass_speed_aep")
+VARIANTS = ("mass_cont", "mass_wep", "mass_speed_aep", "speed_aep")
 
 
 def simulator_mass(env: MinitaurTask) -> float:
@@ -41,7 +41,7 @@ def envs():
     built: list[MinitaurTask] = []
 
     def build(variant: str, **kwargs):
-        env, spec = make_env(f"minitaur_{variant}", image_size=16, **kwargs)
+        env, spec = make_env(f"minitaur_{variant}", **{"image_size": 16, **kwargs})
         built.append(env)
         return env, spec
 
@@ -56,12 +56,14 @@ def test_check_env_symbolic(envs, variant: str) -> None:
     check_env(env, skip_render_check=False)
     assert spec.obs_shape == (len(STATE_NAMES),) == (31,)
     assert spec.state_names == STATE_NAMES
-    assert spec.theta_s_names == ("mass",)
-    assert spec.theta_r_names == (("target_speed",) if variant == "mass_speed_aep" else ())
+    assert spec.theta_s_names == (() if variant == "speed_aep" else ("mass",))
+    assert spec.theta_r_names == (("target_speed",) if "speed" in variant else ())
     assert spec.episode_length == 100 and spec.action_dim == 8
 
 
 def test_check_env_pixels(envs) -> None:
+    speed, _ = envs("speed_aep", pixels=True, image_size=32, frame_stack=2)
+    check_env(speed)
     env, spec = envs("mass_wep", pixels=True, frame_stack=2)
     check_env(env)
     obs, info = env.reset(seed=1)

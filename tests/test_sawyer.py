@@ -10,13 +10,19 @@ from gymnasium.utils.env_checker import check_env
 from pixel_fans.envs import make_env
 from pixel_fans.envs import sawyer as sw
 
+# C.2's bands, written out: forward 0.44-0.45 or 0.60-0.61, sideways -0.08 to -0.07 or 0.07-0.08;
+# mapped (envs/sawyer.py) to Meta-World's box y and x around -0.30, the hole 0.03 in front of
+# the box and 0.13 above it.
+BOX_X_BANDS = ((-0.38, -0.37), (-0.23, -0.22))
+BOX_Y_BANDS = ((0.44, 0.45), (0.60, 0.61))
+HOLE_ABOVE_BOX = (0.03, 0.0, 0.13)
+
 
 def _band(goal: np.ndarray) -> tuple[int, int] | None:
     """(sideways band, forward band) indices of a peg goal, or None when it lies in no band."""
-    box = sw.peg_box(goal)
-    sideways = [i for i, (lo, hi) in enumerate(sw.PEG_SIDEWAYS_BANDS)
-                if lo < box[0] - sw.PEG_BOX_CENTRE_X < hi]
-    forward = [i for i, (lo, hi) in enumerate(sw.PEG_FORWARD_BANDS) if lo < box[1] < hi]
+    box = np.asarray(goal) - HOLE_ABOVE_BOX
+    sideways = [i for i, (lo, hi) in enumerate(BOX_X_BANDS) if lo < box[0] < hi]
+    forward = [i for i, (lo, hi) in enumerate(BOX_Y_BANDS) if lo < box[1] < hi]
     if len(sideways) != 1 or len(forward) != 1 or abs(box[2]) > 1e-12:
         return None
     return sideways[0], forward[0]

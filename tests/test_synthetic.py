@@ -5,6 +5,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from pixel_fans.envs import make_env
+from pixel_fans.envs.base import EpisodeEnded
 
 TASK = "synthetic_fnmdp"
 KEYS = {"s->s", "a->s", "theta_s->s", "s->r", "a->r", "theta_s->theta_s", "theta_r->theta_r"}
@@ -156,3 +157,16 @@ def test_pixels_draw_the_state() -> None:
     assert drawn(up[:16]) > 0.4 and drawn(up[17:]) == 0.0
     assert drawn(down[17:]) > 0.4 and drawn(down[:16]) == 0.0
     assert env.unwrapped._render_frame(7).shape == (7, 7, 3)
+
+
+def test_stepping_past_the_end_raises_until_the_next_reset() -> None:
+    env, spec = make_env("synthetic_fnmdp", seed=0)
+    env.reset()
+    for _ in range(spec.episode_length):
+        *_, truncated, info = env.step(np.zeros(spec.action_dim))
+    assert truncated and info["episode"] == 0
+    with pytest.raises(EpisodeEnded, match="call reset"):
+        env.step(np.zeros(spec.action_dim))
+    _, info = env.reset()
+    assert info["episode"] == 1  # the next episode, so an across-episode factor changes
+    env.step(np.zeros(spec.action_dim))

@@ -175,9 +175,12 @@ def test_training_recording_holds_every_entity_at_the_configured_rows(trained: T
     assert {key for key in recorded if key.startswith("loss/")} == set(losses)
     for entity in [*losses, "sac/alpha", "sac/entropy", "perf/steps_per_s"]:
         check_entity(summary, entity, want["logs"])
-    for entity in ("train/episode_return", "train/success"):
+    for entity in ("train/episode_return", "train/success", "train/peg_to_goal_final",
+                   "train/peg_to_goal_min"):
         check_entity(summary, entity, want["episodes"])
-    check_entity(summary, "eval/return", want["eval"])
+    for entity in ("eval/return", "eval/peg_to_goal_final", "eval/peg_to_goal_min"):
+        check_entity(summary, entity, want["eval"])
+    assert {"train/peg_to_goal_min", "eval/peg_to_goal_min"} <= logged
     graph = json.loads((run_dir / "graph.json").read_text())
     masks = [f"masks/{key.replace('->', '_to_')}" for key in graph["masks"]]
     for entity in ["graph", "masks/heatmaps", *masks]:

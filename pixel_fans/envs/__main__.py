@@ -1,5 +1,5 @@
 """`python -m pixel_fans.envs`: the task table (name, change factor, schedule, modes, length,
-options)."""
+options with their defaults, read from each env's constructor)."""
 
 from __future__ import annotations
 
@@ -14,15 +14,16 @@ def table() -> str:
     for entry in TASKS.values():
         modes = "pixels (default), symbolic" if entry.pixels_default else "symbolic, pixels"
         rows.append((entry.name, entry.change, entry.schedule, modes, str(entry.episode_length),
-                     ", ".join(entry.options)))
+                     ", ".join(f"{key}={value}" for key, value in entry.options.items())))
     widths = [max(len(row[col]) for row in rows) for col in range(5)]
     lines = ["  ".join(cell.ljust(width) for cell, width in zip(row, widths, strict=False))
              + "  " + row[5] for row in rows]
     lines = [line.rstrip() for line in lines]
     lines.insert(1, "-" * max(len(line) for line in lines))
     lines.append("")
-    lines.append("gym:ID  any gymnasium env with a Box observation (symbolic, no known change "
-                 "factor); --task-options go to gym.make")
+    lines.append("gym:ID  any gymnasium env with Box actions, symbolic (a flat Box observation) "
+                 "or pixels (rgb_array frames); its info['theta'], if any, are its change "
+                 "factors; --task-options go to gym.make")
     return "\n".join(lines)
 
 

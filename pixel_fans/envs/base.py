@@ -20,6 +20,9 @@ override the schedule from the next `reset()` on, through every change point, un
 point at global step t is applied at the end of the step that reaches t, before o_t is observed,
 so an Oracle given the θ of o_t's info acts on the factors its action meets.
 
+Stepping an episode that has ended (terminated or truncated) raises `EpisodeEnded` until the
+next `reset()`: an episode never runs past its length unnoticed.
+
 Pixel observations are uint8 `(k, H, W, 3)`: the last k frames, newest last; at reset the first
 frame fills the stack.
 """
@@ -42,6 +45,18 @@ from pixel_fans.envs.spec import EnvSpec
 
 STATE_VERSION = 1
 _FACTOR_STREAM = 0xFAC7  # spawn key separating the factor RNG from the simulator RNG
+
+
+class EpisodeEnded(RuntimeError):
+    """`step()` after the episode terminated or was truncated, before `reset()`."""
+
+
+def check_not_ended(ended: bool) -> None:
+    """Raise `EpisodeEnded` when the last step ended the episode (gymnasium's order: reset,
+    steps to the end, reset)."""
+    if ended:
+        raise EpisodeEnded("step() after the episode ended (terminated or truncated); call "
+                           "reset() first")
 
 
 class NonStationaryEnv(gym.Env[np.ndarray, np.ndarray], abc.ABC):
@@ -98,6 +113,7 @@ class NonStationaryEnv(gym.Env[np.ndarray, np.ndarray], abc.ABC):
         self.episode = -1
         self.global_step = 0
         self.episode_step = 0
+        self._ended = False
         self.theta: dict[str, float] = {}
         self._held: dict[str, float] = {}
         self._factor_rng: np.random.Generator | None = None
@@ -168,6 +184,7 @@ class NonStationaryEnv(gym.Env[np.ndarray, np.ndarray], abc.ABC):
         else:
             self.episode += 1
         self.episode_step = 0
+        self._ended = False
         self.theta = {}
         for schedule in self.schedules:
             self.theta.update(schedule(self.episode, self.global_step, self._factor_rng))
@@ -183,6 +200,7 @@ class NonStationaryEnv(gym.Env[np.ndarray, np.ndarray], abc.ABC):
     ) -> tuple[np.ndarray, SupportsFloat, bool, bool, dict[str, Any]]:
         if self._factor_rng is None:
             raise RuntimeError("call reset() before step()")
+        check_not_ended(self._ended)
         action = np.asarray(action, dtype=np.float64)
         if action.shape != self.action_space.shape:
             raise ValueError(f"action has shape {action.shape}, expected {self.action_space.shape}")
@@ -202,6 +220,7 @@ class NonStationaryEnv(gym.Env[np.ndarray, np.ndarray], abc.ABC):
             terminated, reward = True, 0.0
             info["sim_unstable"] = True
         truncated = self.episode_step >= self.episode_length
+        self._ended = terminated or truncated
         if not (terminated or truncated) and self._update_theta():
             self._apply_theta(self.theta)  # the factors of the next step, reported with o_{t+1}
         obs = self._last_obs if unstable else self._observe(new_episode=False)

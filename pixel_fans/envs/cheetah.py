@@ -7,7 +7,7 @@ scene. Episodes last 50 steps.
 Reward, in every variant (Table A1's returns are all negative, which fits velocity tracking, the
 form of the cheetah-velocity task the authors' code builds on):
 
-    r_t = −|v_x − v_g| − 0.05 ‖a_t‖²
+    r_t = −|v_x − v_g| − 0.05 ‖a_t‖²      (a_t the commanded action, a disabled joint's included)
 
 with v_x the torso's forward velocity and v_g the target speed: from the schedule where the reward
 changes (`speed_aep`, `wind_speed_aep`) and a fixed 1.5 m/s (the schedule's mean) elsewhere.
@@ -47,6 +47,8 @@ FRAME_SKIP = 5
 EPISODE_LENGTH = 50
 DEFAULT_TARGET_SPEED = 1.5
 CONTROL_COST = 0.05
+DEFAULT_DEGREE = 0.5
+"""w of the wind + target-speed schedule (C.1: 0.5; Fig. A5 varies it)."""
 RESET_NOISE = 0.1
 JOINTS = ("rootz", "rooty", "bthigh", "bshin", "bfoot", "fthigh", "fshin", "ffoot")
 STATE_NAMES = tuple(f"q_{j}" for j in JOINTS) + tuple(f"v_{j}" for j in ("rootx", *JOINTS))
@@ -72,7 +74,7 @@ def _wind_schedule(variant: str) -> sch.FactorSchedule:
                               lambda i, t, rng: {"wind": formula(i)}, text)
 
 
-def cheetah_schedules(variant: str, degree: float = 0.5) -> tuple[
+def cheetah_schedules(variant: str, degree: float = DEFAULT_DEGREE) -> tuple[
         tuple[sch.FactorSchedule, ...], tuple[str, ...], tuple[str, ...]]:
     """`(schedules, θ^s names, θ^r names)` of a Half-Cheetah variant."""
     if variant.startswith("wind_") and variant != "wind_speed_aep":
@@ -108,8 +110,9 @@ class HalfCheetahTask(NonStationaryEnv):
         self,
         *,
         variant: str,
-        degree: float = 0.5,
+        degree: float = DEFAULT_DEGREE,
         wind_scale: float = 1.0,
+        episode_length: int = EPISODE_LENGTH,
         pixels: bool = False,
         image_size: int = 64,
         frame_stack: int = 4,
@@ -120,6 +123,10 @@ class HalfCheetahTask(NonStationaryEnv):
         schedules, theta_s, theta_r = cheetah_schedules(variant, degree)
         if wind_scale < 0:
             raise ValueError(f"wind_scale must be >= 0, got {wind_scale}")
+        if wind_scale != 1.0 and "wind" not in theta_s:
+            raise ValueError(f"wind_scale applies to the wind tasks; {variant} has no wind")
+        if degree != DEFAULT_DEGREE and variant != "wind_speed_aep":
+            raise ValueError("degree applies to half_cheetah_wind_speed_aep only")
         self.variant = variant
         self.wind_scale = float(wind_scale)
         self.model = mujoco.MjModel.from_xml_path(MODEL_PATH)
@@ -135,7 +142,7 @@ class HalfCheetahTask(NonStationaryEnv):
             schedules=schedules,
             theta_s_names=theta_s,
             theta_r_names=theta_r,
-            episode_length=EPISODE_LENGTH,
+            episode_length=episode_length,
             action_space=gym.spaces.Box(low, high, dtype=np.float32),
             pixels=pixels,
             image_size=image_size,
@@ -158,16 +165,18 @@ class HalfCheetahTask(NonStationaryEnv):
         self._disabled = int(theta["disabled_joint"]) if "disabled_joint" in theta else None
 
     def _step_sim(self, action: np.ndarray) -> tuple[float, dict[str, Any]]:
+        applied = action.copy()
         if self._disabled is not None:
-            action = action.copy()
-            action[self._disabled] = 0.0
-        self.data.ctrl[:] = action
+            applied[self._disabled] = 0.0
+        self.data.ctrl[:] = applied
         x_before = float(self.data.qpos[0])
         mujoco.mj_step(self.model, self.data, nstep=FRAME_SKIP)
         velocity = (float(self.data.qpos[0]) - x_before) / (self.model.opt.timestep * FRAME_SKIP)
+        # The cost is on the command: charged on the applied action, the disabled joint would be
+        # free, and the reward would read θ^s given (s, a) although no reward factor is declared.
         reward = -abs(velocity - self.target_speed) - CONTROL_COST * float(np.sum(action**2))
         return reward, {"x_velocity": velocity, "torso_pitch": float(self.data.qpos[2]),
-                        "target_speed": self.target_speed, "applied_action": action}
+                        "target_speed": self.target_speed, "applied_action": applied}
 
     def _state(self) -> np.ndarray:
         return np.concatenate([self.data.qpos[1:], self.data.qvel])

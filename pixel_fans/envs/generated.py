@@ -91,7 +91,7 @@ class GeneratedFNMDP(SyntheticFNMDP):
         fast_render: bool = True,
         *,
         size: str = "small",
-        change: str = ACROSS_EPISODE,
+        change: str = "across_episode",  # a literal: `python -m pixel_fans.envs` shows it
         process_seed: int = 0,
         episode_length: int = 50,
         noise_std: float = 0.05,

@@ -4,12 +4,15 @@ Variants (registry rows `minitaur_<variant>`), with i the episode and t the glob
 
 - `mass_cont`: m_t = 1.0 + 0.75 sin(0.005 t), set before every step;
 - `mass_wep`: m_t = 1.0 + 0.75 sin(0.3 ⌊t/20⌋), a new value every 20 global steps;
-- `mass_speed_aep`: m_i = 1.0 + 0.5 sin(0.5 i) and s_v = 0.3 + 0.2 sin(0.5 i), per episode.
+- `mass_speed_aep`: m_i = 1.0 + 0.5 sin(0.5 i) and s_v = 0.3 + 0.2 sin(0.5 i), per episode;
+- `speed_aep`: s_v = 0.3 + 0.2 sin(0.5 i) per episode, the mass fixed at 1 (Fig. A3(b), A5(h);
+  C.3 writes the speed schedule only in the R+D row, so this takes that one).
 
 θ^s = `mass`: a multiplier of the URDF torso (base link) mass, 3 kg, applied with
 `p.changeDynamics` (the inertia scales with it; the legs and motors keep their masses).
-θ^r = `target_speed` (m/s) in `mass_speed_aep` only; elsewhere the target is the fixed
-`target_speed` argument (0.3 m/s, the mean of the appendix's s_v) and is no change factor.
+θ^r = `target_speed` (m/s) in `mass_speed_aep` and `speed_aep`; elsewhere the target is the fixed
+`target_speed` option (0.3 m/s, the mean of the appendix's s_v) and is no change factor. Episodes
+last `episode_length` steps (100, the option's default).
 `info["target_speed"]` always holds the target in force.
 
 Reward (velocity tracking, not pybullet's distance reward), with v̄ = Δ(base position) / Δt over
@@ -65,9 +68,10 @@ from pixel_fans.envs.schedules import (
     minitaur_mass_and_speed,
     minitaur_mass_continuous,
     minitaur_mass_within,
+    minitaur_speed,
 )
 
-VARIANTS = ("mass_cont", "mass_wep", "mass_speed_aep")
+VARIANTS = ("mass_cont", "mass_wep", "mass_speed_aep", "speed_aep")
 EPISODE_LENGTH = 100
 DEFAULT_TARGET_SPEED = 0.3
 SIM_TIME_STEP = 0.002
@@ -118,6 +122,12 @@ def minitaur_schedules(variant: str) -> tuple[FactorSchedule, tuple[str, ...], t
             "m_i = 1.0 + 0.5 sin(0.5 i), s_v = 0.3 + 0.2 sin(0.5 i)",
         )
         return schedule, ("mass",), ("target_speed",)
+    if variant == "speed_aep":
+        schedule = FactorSchedule(
+            ("target_speed",), ACROSS_EPISODE,
+            lambda i, t, rng: {"target_speed": minitaur_speed(i)}, "s_v = 0.3 + 0.2 sin(0.5 i)",
+        )
+        return schedule, (), ("target_speed",)
     raise ValueError(f"unknown Minitaur variant {variant!r}; use one of {VARIANTS}")
 
 
@@ -136,9 +146,13 @@ class MinitaurTask(NonStationaryEnv):
         camera: str | None = None,
         fast_render: bool = True,
         target_speed: float = DEFAULT_TARGET_SPEED,
+        episode_length: int = EPISODE_LENGTH,
         render_mode: str | None = "rgb_array",
     ) -> None:
         schedule, theta_s, theta_r = minitaur_schedules(variant)
+        if target_speed != DEFAULT_TARGET_SPEED and "target_speed" in theta_r:
+            raise ValueError(f"target_speed is the change factor of {variant}; it sets the fixed "
+                             "target of the mass tasks only")
         camera = camera or "track"
         if camera not in CAMERAS:
             raise ValueError(f"unknown Minitaur camera {camera!r}; use one of {sorted(CAMERAS)}")
@@ -149,7 +163,7 @@ class MinitaurTask(NonStationaryEnv):
         action_space = gym.spaces.Box(-1.0, 1.0, (NUM_MOTORS,), np.float32)
         super().__init__(
             schedules=(schedule,), theta_s_names=theta_s, theta_r_names=theta_r,
-            episode_length=EPISODE_LENGTH, action_space=action_space, pixels=pixels,
+            episode_length=episode_length, action_space=action_space, pixels=pixels,
             image_size=image_size, frame_stack=frame_stack, render_mode=render_mode,
         )
         self.client = p.connect(p.DIRECT)
@@ -183,7 +197,7 @@ class MinitaurTask(NonStationaryEnv):
         self._fallen = False
 
     def _apply_theta(self, theta: Mapping[str, float]) -> None:
-        self.robot.set_base_mass_scale(theta["mass"])
+        self.robot.set_base_mass_scale(theta.get("mass", 1.0))
 
     def target_speed(self) -> float:
         """The forward speed (m/s) the reward tracks now."""

@@ -2,12 +2,13 @@
 
 Each row names a task, the class that builds it (imported only when the task is built, so listing
 tasks or running symbolic cheetah never imports Meta-World, pybullet or robosuite) and the text
-shown by `python -m pixel_fans.envs`. `gym:ID` builds any gymnasium env with a Box observation in
-symbolic mode (see `gym_task.py`).
+shown by `python -m pixel_fans.envs`. `gym:ID` builds any gymnasium env with a Box action space,
+from its vector states or its rendered frames (see `gym_task.py`).
 """
 
 from __future__ import annotations
 
+import ast
 import difflib
 import functools
 import importlib
@@ -15,6 +16,7 @@ import inspect
 import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -32,9 +34,15 @@ class MissingSuite(ImportError):
     """The simulator suite of a task is not installed."""
 
 
+RUN_FLAGS = ("pixels", "image_size", "frame_stack", "camera", "fast_render", "render_mode")
+"""Constructor arguments that the run's own flags set (and the render mode, which the frame
+contract fixes): never task options."""
+
+
 @dataclass(frozen=True)
 class TaskEntry:
-    """One row of the task table."""
+    """One row of the task table. Its options and episode length are the constructor's own
+    (`constructor_defaults`): the env class is their one source."""
 
     name: str
     """Registry name, e.g. `half_cheetah_wind_aep`."""
@@ -44,30 +52,73 @@ class TaskEntry:
     """What changes (the change factor, and whether it acts on dynamics D, reward R or agent A)."""
     schedule: str
     """The schedule formula of appendix C (or the project's choice, documented in the module)."""
-    episode_length: int
-    """Steps per episode."""
     pixels_default: bool
     """Whether the paper runs this task from pixels (only Sawyer-Peg)."""
     requires: str
     """The pip distribution the suite needs (named in the error when it is missing)."""
     kwargs: dict[str, Any] = field(default_factory=dict)
-    """Extra constructor arguments (the variant of a shared env class)."""
-    options: tuple[str, ...] = ()
-    """Constructor arguments a user may set (`--task-options KEY=VALUE`)."""
+    """Fixed constructor arguments (the variant of a shared env class): not options."""
+
+    @property
+    def options(self) -> dict[str, Any]:
+        """What `--task-options KEY=VALUE` may set: every constructor argument with a default
+        but the run's flags and the row's fixed ones, with its default."""
+        return {key: value for key, value in constructor_defaults(self.builder).items()
+                if key not in RUN_FLAGS and key not in self.kwargs and value is not REQUIRED}
+
+    @property
+    def episode_length(self) -> int:
+        """Steps per episode by default (the constructor's `episode_length`)."""
+        return int(self.options["episode_length"])
 
 
-def _cheetah(name: str, variant: str, change: str, schedule: str,
-             options: tuple[str, ...] = ()) -> TaskEntry:
-    return TaskEntry(name, "cheetah:HalfCheetahTask", change, schedule, 50, False,
-                     "gymnasium[mujoco]", {"variant": variant}, options)
+REQUIRED = object()
+"""The default of a constructor argument that has none."""
 
 
-WIND_OPTIONS = ("wind_scale",)
-"""Newtons per unit of the schedule's f_w (see envs/cheetah.py)."""
+@functools.cache
+def constructor_defaults(builder: str) -> dict[str, Any]:
+    """The arguments of `module:Class`'s `__init__` and their defaults (`REQUIRED` where there is
+    none), read from the module's source: listing the tasks imports no simulator suite. A
+    default that names a module constant takes the constant's value."""
+    module_name, class_name = builder.split(":")
+    tree = ast.parse((Path(__file__).parent / f"{module_name}.py").read_text())
+    constants: dict[str, ast.expr] = {}
+    for node in tree.body:
+        if isinstance(node, ast.Assign):
+            constants.update({t.id: node.value for t in node.targets if isinstance(t, ast.Name)})
+        elif isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and node.value:
+            constants[node.target.id] = node.value
+    init = next(item for node in tree.body
+                if isinstance(node, ast.ClassDef) and node.name == class_name
+                for item in node.body
+                if isinstance(item, ast.FunctionDef) and item.name == "__init__")
+    args = init.args
+    positional = args.posonlyargs + args.args
+    defaults: list[ast.expr | None] = [None] * (len(positional) - len(args.defaults))
+    pairs = [*zip(positional, [*defaults, *args.defaults], strict=True),
+             *zip(args.kwonlyargs, args.kw_defaults, strict=True)]
+
+    def value(node: ast.expr | None) -> Any:
+        if node is None:
+            return REQUIRED
+        if isinstance(node, ast.Name) and node.id in constants:
+            node = constants[node.id]
+        try:
+            return ast.literal_eval(node)
+        except ValueError:
+            return ast.unparse(node)
+
+    return {arg.arg: value(default) for arg, default in pairs if arg.arg != "self"}
+
+
+def _cheetah(name: str, variant: str, change: str, schedule: str) -> TaskEntry:
+    return TaskEntry(name, "cheetah:HalfCheetahTask", change, schedule, False,
+                     "gymnasium[mujoco]", {"variant": variant})
 
 
 def _minitaur(name: str, variant: str, change: str, schedule: str) -> TaskEntry:
-    return TaskEntry(name, "minitaur:MinitaurTask", change, schedule, 100, False, "pybullet",
+    return TaskEntry(name, "minitaur:MinitaurTask", change, schedule, False, "pybullet",
                      {"variant": variant})
 
 
@@ -76,29 +127,27 @@ TASKS: dict[str, TaskEntry] = {
     for entry in (
         TaskEntry("sawyer_peg", "sawyer:SawyerPegTask", "goal (box) position (R)",
                   "per episode, one of 4 bands (C.2, mapped; see envs/sawyer.py); "
-                  "r = 1(|peg - goal| <= 0.05)", 40, True, "metaworld"),
+                  "r = 1(|peg - goal| <= 0.05)", True, "metaworld"),
         TaskEntry("sawyer_reach", "sawyer:SawyerReachTask", "goal position (R)",
                   "s^g_i = centre + [0.1|cos(0.2i)|, 0.1 sin(0.5i), 0.2]; r = -|hand - goal|",
-                  150, False, "metaworld"),
+                  False, "metaworld"),
         _cheetah("half_cheetah_wind_cont", "wind_cont", "wind force (D), continuous",
-                 "f_w = 10 + 10 sin(0.005 t)", WIND_OPTIONS),
+                 "f_w = 10 + 10 sin(0.005 t)"),
         _cheetah("half_cheetah_wind_aep", "wind_aep", "wind force (D), across episodes",
-                 "f_w = 10 + 10 sin(0.5 i)", WIND_OPTIONS),
+                 "f_w = 10 + 10 sin(0.5 i)"),
         _cheetah("half_cheetah_wind_aep_damping", "wind_aep_damping",
-                 "wind force (D), across episodes", "f_w = 10 + 3 * 1.01^(-ceil(i/10)) sin(0.5 i)",
-                 WIND_OPTIONS),
+                 "wind force (D), across episodes", "f_w = 10 + 3 * 1.01^(-ceil(i/10)) sin(0.5 i)"),
         _cheetah("half_cheetah_wind_aep_linear", "wind_aep_linear",
-                 "wind force (D), across episodes", "f_w = 5 + 0.02 |i - 1500|", WIND_OPTIONS),
+                 "wind force (D), across episodes", "f_w = 5 + 0.02 |i - 1500|"),
         _cheetah("half_cheetah_wind_wep", "wind_wep", "wind force (D), within episodes",
-                 "f_w = 10 + 10 sin(0.4 floor(t/10))", WIND_OPTIONS),
+                 "f_w = 10 + 10 sin(0.4 floor(t/10))"),
         _cheetah("half_cheetah_joint_aep", "joint_aep", "disabled joint (A), across episodes",
                  "one actuator chosen uniformly at each episode is zeroed"),
         _cheetah("half_cheetah_speed_aep", "speed_aep", "target speed (R), across episodes",
                  "v_g = 1.5 + 1.5 sin(0.2 i)"),
         _cheetah("half_cheetah_wind_speed_aep", "wind_speed_aep",
                  "wind force (D) + target speed (R), across episodes",
-                 "f_w = 10 + 10 sin(w i), v_g = 1.5 + 1.5 sin(w i), w = degree (0.5)",
-                 ("degree", *WIND_OPTIONS)),
+                 "f_w = 10 + 10 sin(w i), v_g = 1.5 + 1.5 sin(w i), w = degree (0.5)"),
         _minitaur("minitaur_mass_cont", "mass_cont", "mass (D), continuous",
                   "m_t = 1.0 + 0.75 sin(0.005 t)"),
         _minitaur("minitaur_mass_wep", "mass_wep", "mass (D), within episodes",
@@ -106,19 +155,20 @@ TASKS: dict[str, TaskEntry] = {
         _minitaur("minitaur_mass_speed_aep", "mass_speed_aep",
                   "mass (D) + target speed (R), across episodes",
                   "m_i = 1.0 + 0.5 sin(0.5 i), s_v = 0.3 + 0.2 sin(0.5 i)"),
+        _minitaur("minitaur_speed_aep", "speed_aep", "target speed (R), across episodes",
+                  "s_v = 0.3 + 0.2 sin(0.5 i) (the R+D row's schedule), mass fixed"),
         TaskEntry("robosuite_lift_mass", "robosuite_tasks:RobosuiteLiftTask",
                   "cube mass (D), across episodes",
                   "m_i = m_0 (1 + 0.5 sin(0.5 i)), m_0 = 0.0702 kg; robosuite's shaped reward",
-                  100, False, "robosuite"),
+                  False, "robosuite"),
         TaskEntry("synthetic_fnmdp", "synthetic:SyntheticFNMDP",
                   "θ^s (D) and θ^r (R), across episodes, known graph",
                   "θ^s_i = sin(0.5 i), θ^r_i = cos(0.3 i); r tracks a θ^r-dependent target",
-                  50, False, "pixel_fans"),
+                  False, "pixel_fans"),
         TaskEntry("generated_fnmdp", "generated:GeneratedFNMDP",
                   "θ^s (D) and θ^r (R), a random process per process_seed, known graph",
                   "across episodes, within episodes or continuous (change=); see "
-                  "envs/generated.py", 50, False, "pixel_fans",
-                  options=("size", "change", "process_seed", "noise_std", "reward_noise_std")),
+                  "envs/generated.py", False, "pixel_fans"),
     )
 }
 
@@ -168,7 +218,7 @@ def parse_task_options(task: str, text: str | None) -> dict[str, Any]:
         unknown = sorted(set(options) - set(allowed))
         if unknown:
             raise ValueError(f"--task-options: {task} has no option {', '.join(unknown)} "
-                             f"(its options: {', '.join(allowed) or 'none'})")
+                             f"(its options: {', '.join(allowed)})")
     return options
 
 
@@ -218,9 +268,8 @@ def make_env(
     if task.startswith(GYM_PREFIX):
         from pixel_fans.envs.gym_task import make_gym_task
 
-        if pixels:
-            raise ValueError(f"{task}: gym: tasks are symbolic only; drop --pixels")
-        return make_gym_task(task, seed=seed, **task_kwargs)
+        return make_gym_task(task, seed=seed, pixels=pixels, image_size=image_size,
+                             frame_stack=frame_stack, **task_kwargs)
     entry = get_task(task)
     if image_size < 1 or frame_stack < 1:
         raise ValueError(

@@ -36,7 +36,9 @@ Sawyer-Reaching (150 steps, θ^r = goal_x, goal_y, goal_z): goal = centre + offs
 C.2's s^g_i = [0.1 |cos(0.2 i)|, 0.1 sin(0.5 i), 0.2] in (forward, sideways, up) and the centre
 (0, 0.75, 0) on the table, so goals lie at x ∈ [−0.1, 0.1], y ∈ [0.75, 0.85], z = 0.2 (Meta-World's
 reach goals: x ∈ [−0.1, 0.1], y ∈ [0.8, 0.9], z ∈ [0.05, 0.3]; the hand starts at (0, 0.6, 0.2)).
-Reward r = −‖hand − goal‖₂, the hand being the state's hand_x, hand_y, hand_z.
+Reward r = −‖hand − goal‖₂, the hand being the state's hand_x, hand_y, hand_z. The goal's red
+marker is hidden in pixels (it would show the hidden factor θ^r); `show_goal=True` draws it.
+Both tasks take `episode_length` (40 and 150 by default).
 
 Symbolic state (18 dims, both tasks; names in `state_names`): from Meta-World's 39-dim observation,
 the current frame's hand xyz, gripper opening and object pose (xyz, quaternion xyzw; the object is
@@ -228,12 +230,13 @@ class SawyerPegTask(_SawyerTask):
     env_name = "peg-insert-side-v3"
 
     def __init__(self, *, pixels: bool = False, image_size: int = 64, frame_stack: int = 4,
-                 camera: str | None = None, fast_render: bool = True) -> None:
+                 camera: str | None = None, fast_render: bool = True,
+                 episode_length: int = PEG_EPISODE_LENGTH) -> None:
         schedule = _goal_schedule(
             lambda i, rng: sample_peg_goal(rng),
             "box = (-0.30 + U(band y), U(band x), 0) per episode, bands x (0.44,0.45)|(0.6,0.61), "
             "y (-0.08,-0.07)|(0.07,0.08); goal = box + (0.03, 0, 0.13)")
-        super().__init__(schedule=schedule, episode_length=PEG_EPISODE_LENGTH, obj="peg",
+        super().__init__(schedule=schedule, episode_length=episode_length, obj="peg",
                          obj_start=PEG_START, pixels=pixels, image_size=image_size,
                          frame_stack=frame_stack, camera=camera, fast_render=fast_render)
 
@@ -286,13 +289,16 @@ class SawyerReachTask(_SawyerTask):
     env_name = "reach-v3"
 
     def __init__(self, *, pixels: bool = False, image_size: int = 64, frame_stack: int = 4,
-                 camera: str | None = None, fast_render: bool = True) -> None:
+                 camera: str | None = None, fast_render: bool = True,
+                 episode_length: int = REACH_EPISODE_LENGTH, show_goal: bool = False) -> None:
         schedule = _goal_schedule(
             lambda i, rng: reach_goal(i),
             "goal = (0, 0.75, 0) + (0.1 sin(0.5i), 0.1|cos(0.2i)|, 0.2)  [Meta-World x, y, z]")
-        super().__init__(schedule=schedule, episode_length=REACH_EPISODE_LENGTH, obj="puck",
+        super().__init__(schedule=schedule, episode_length=episode_length, obj="puck",
                          obj_start=REACH_PUCK, pixels=pixels, image_size=image_size,
                          frame_stack=frame_stack, camera=camera, fast_render=fast_render)
+        if not show_goal:  # the goal is the hidden factor θ^r: its red marker is not drawn
+            self._mw.model.site_rgba[self._mw.model.site("goal").id, 3] = 0.0
 
     def _reset_sim(self, rng: np.random.Generator) -> None:
         self._goal = self._goal_of(self.theta)

@@ -130,7 +130,13 @@ def minitaur_mass_within(t: int) -> float:
 
 def minitaur_mass_and_speed(i: int) -> tuple[float, float]:
     """C.3 both: m_i = 1.0 + 0.5 sin(0.5 i), s_v = 0.3 + 0.2 sin(0.5 i)."""
-    return 1.0 + 0.5 * math.sin(0.5 * i), 0.3 + 0.2 * math.sin(0.5 * i)
+    return 1.0 + 0.5 * math.sin(0.5 * i), minitaur_speed(i)
+
+
+def minitaur_speed(i: int) -> float:
+    """s_v = 0.3 + 0.2 sin(0.5 i): C.3 gives the target speed only in its R+D row; the
+    speed-only task (Fig. A3(b), A5(h)) takes the same schedule."""
+    return 0.3 + 0.2 * math.sin(0.5 * i)
 
 
 def rng_state(rng: np.random.Generator) -> dict[str, Any]:
