@@ -34,13 +34,14 @@ def band_of(box: np.ndarray) -> tuple[int, int]:
 def measure(episodes: int, seed: int) -> dict[tuple[int, int], dict[str, float]]:
     """Per band: episodes, mean start-to-goal distance, success rate, mean smallest distance."""
     env, _ = make_env("sawyer_peg", seed=seed)
+    peg = env.unwrapped
+    assert isinstance(peg, sw.SawyerPegTask)
     rng = np.random.default_rng(seed)
     rows: dict[tuple[int, int], list[tuple[float, bool, float]]] = defaultdict(list)
     try:
         for _ in range(episodes):
             _, info = env.reset()
-            start = float(np.linalg.norm(env.unwrapped._mw._get_site_pos("pegHead")
-                                         - info["goal"]))
+            start = float(np.linalg.norm(peg._mw._get_site_pos("pegHead") - info["goal"]))
             success, least, done = False, start, False
             while not done:
                 action = rng.uniform(-1.0, 1.0, 4).astype(np.float32)
