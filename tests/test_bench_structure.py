@@ -99,3 +99,4 @@ def test_scores_come_from_the_trainers_initialisation() -> None:
     score = score_process("small", 2, ("--preset", "debug"))
     assert score.change == "continuous" and set(score.f1) == set(SHOWN_MASKS)
     assert 0.0 <= score.r_theta_s <= 1.0 and 0.0 <= score.r_theta_r <= 1.0
+    assert 0.0 <= score.r_theta_r_last_reward <= 1.0

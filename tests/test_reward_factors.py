@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from pixel_fans.envs import make_env
+from pixel_fans.envs.registry import TASKS
 
 
 def _held_step(task: str, factors: dict[str, float], action: np.ndarray, **options: object):
@@ -33,33 +34,35 @@ def test_a_disabled_cheetah_joint_still_pays_for_its_command(joint: int) -> None
     assert reward == pytest.approx(speed - cost, abs=1e-6)
 
 
-@pytest.mark.parametrize("task, factors", [
-    ("half_cheetah_wind_aep", [{"wind": 0.0}, {"wind": 20.0}]),
-    ("half_cheetah_wind_cont", [{"wind": 5.0}, {"wind": 15.0}]),
-    ("half_cheetah_speed_aep", [{"target_speed": 0.5}, {"target_speed": 2.5}]),
-])
-def test_cheetah_rewards_read_velocity_command_and_theta_r_only(
-        task: str, factors: list[dict[str, float]]) -> None:
+CHEETAH_FACTORS = {"wind": (0.0, 20.0), "disabled_joint": (1, 4), "target_speed": (0.5, 2.5)}
+MINITAUR_FACTORS = {"mass": (0.5, 1.6), "target_speed": (0.1, 0.5)}
+
+
+def _two_settings(task: str, values: dict[str, tuple[float, float]]) -> list[dict[str, float]]:
+    """Two settings of all of `task`'s factors (read from its spec)."""
+    env, spec = make_env(task)
+    env.close()
+    return [{name: values[name][k] for name in spec.theta_names} for k in (0, 1)]
+
+
+@pytest.mark.parametrize("task", [name for name in TASKS if name.startswith("half_cheetah")])
+def test_cheetah_rewards_read_velocity_command_and_theta_r_only(task: str) -> None:
     action = np.linspace(-0.6, 0.6, 6).astype(np.float32)
-    for held in factors:
+    for held in _two_settings(task, CHEETAH_FACTORS):
         _, reward, info, env = _held_step(task, held, action)
         env.close()
-        target = held["target_speed"] if env.unwrapped.theta_r_names else 1.5
+        target = held.get("target_speed", 1.5)
         assert reward == pytest.approx(-abs(info["x_velocity"] - target)
                                        - 0.05 * float(np.sum(action**2)), abs=1e-6)
 
 
-@pytest.mark.parametrize("task, factors", [
-    ("minitaur_mass_cont", [{"mass": 0.5}, {"mass": 1.6}]),
-    ("minitaur_speed_aep", [{"target_speed": 0.1}, {"target_speed": 0.5}]),
-])
-def test_minitaur_rewards_read_motion_energy_and_theta_r_only(
-        task: str, factors: list[dict[str, float]]) -> None:
+@pytest.mark.parametrize("task", [name for name in TASKS if name.startswith("minitaur")])
+def test_minitaur_rewards_read_motion_energy_and_theta_r_only(task: str) -> None:
     action = np.full(8, 0.3, np.float32)
-    for held in factors:
+    for held in _two_settings(task, MINITAUR_FACTORS):
         obs, reward, info, env = _held_step(task, held, action)
         env.close()
-        target = held["target_speed"] if env.unwrapped.theta_r_names else 0.3
+        target = held.get("target_speed", 0.3)
         assert info["target_speed"] == pytest.approx(target)
         v_x, v_y, v_z = obs[-3:]
         stated = -abs(v_x - target) - 0.005 * info["energy"] - 0.1 * abs(v_y) - 0.1 * abs(v_z)
@@ -122,3 +125,18 @@ def test_the_reach_goal_marker_is_hidden_in_pixels_unless_asked(show_goal: bool)
         env.close()
         frames.append(obs[-1])
     assert np.array_equal(frames[0], frames[1]) != show_goal
+
+
+@pytest.mark.parametrize("task", ["sawyer_reach", "sawyer_peg"])
+def test_sawyer_rewards_read_the_hand_or_peg_and_the_goal_only(task: str) -> None:
+    action = np.array([0.5, -0.3, 0.2, 1.0], np.float32)
+    for goal_x in (-0.1, 0.05) if task == "sawyer_reach" else (-0.34, -0.2):
+        goal = {"goal_x": goal_x, "goal_y": 0.8 if task == "sawyer_reach" else 0.45,
+                "goal_z": 0.2 if task == "sawyer_reach" else 0.13}
+        obs, reward, _, env = _held_step(task, goal, action)
+        distance = float(np.linalg.norm(
+            (obs[:3] if task == "sawyer_reach" else env.unwrapped._mw._get_site_pos("pegHead"))
+            - np.array(list(goal.values()))))
+        env.close()
+        expected = -distance if task == "sawyer_reach" else float(distance <= 0.05)
+        assert reward == pytest.approx(expected, abs=1e-6)

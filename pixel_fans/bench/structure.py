@@ -13,6 +13,9 @@ episodes, the FN-VAE fitted, the graph fixed), then scores
 * the |Pearson r| of the inferred θ (the θ acting inferred for every initialisation step, as
   stored in replay; best dimension) with each true factor: θ^s (the worst of its dimensions)
   and θ^r;
+* the best |r| of an inferred θ^r dimension with the previous reward r_{t-1} (`θr~r-1`): on
+  the large processes θ^r has been found to carry the last reward (|r| 0.9) rather than the
+  factor (docs/structure.md);
 * whether the learned s^min equals the true compact set;
 
 and prints one row per process, then per size and mask the mean and the worst over processes.
@@ -33,7 +36,7 @@ import torch
 
 from pixel_fans.bench.ci_baseline import ci_baseline, mask_f1
 from pixel_fans.envs.generated import CHANGES, SIZES, WITHIN_INTERVAL, GeneratedFNMDP
-from pixel_fans.evaluation import theta_correlations
+from pixel_fans.evaluation import pearson, theta_correlations
 from pixel_fans.seeding import seed_everything
 from pixel_fans.train import parse_config
 from pixel_fans.trainer import Trainer
@@ -58,6 +61,9 @@ class ProcessScore:
     r_theta_s: float
     """|r| of θ^s: the worst over its true dimensions of the best inferred dimension."""
     r_theta_r: float
+    r_theta_r_last_reward: float
+    """The best |r| of an inferred θ^r dimension with the previous reward r_{t-1} (an episode's
+    first step left out): high where θ^r carries the last reward instead of the factor."""
     s_min_exact: bool
     seconds: float
 
@@ -107,6 +113,8 @@ def score_process(size: str, process_seed: int, argv: tuple[str, ...]) -> Proces
             found = ci_baseline(arrays["obs"][:, steps], arrays["action"][:, steps],
                                 arrays["reward"][:, steps], seed=config.seed,
                                 segment=segments(global_step, process.change))
+            last_reward = best_abs_r(arrays["theta_r"][:, 1:steps.stop],
+                                     arrays["reward"][:, : steps.stop - 1])
             inferred = np.concatenate([arrays["theta_s"], arrays["theta_r"]], -1)
             r = theta_correlations(spec, inferred.reshape(-1, inferred.shape[-1]),
                                    arrays["theta_true"].reshape(-1, len(spec.theta_names)))
@@ -117,8 +125,18 @@ def score_process(size: str, process_seed: int, argv: tuple[str, ...]) -> Proces
         {key: mask_f1(key, graph.masks[key].values, truth[key]) for key in SHOWN_MASKS},
         {key: mask_f1(key, found[key], truth[key]) for key in SHOWN_MASKS},
         min(r.get(f"eval/theta_corr/{name}", 0.0) for name in spec.theta_s_names),
-        r.get("eval/theta_corr/theta_r", 0.0),
+        r.get("eval/theta_corr/theta_r", 0.0), last_reward,
         tuple(graph.s_min_indices) == process.true_s_min(), seconds)
+
+
+def best_abs_r(inferred: np.ndarray, target: np.ndarray) -> float:
+    """The largest |Pearson r| of a (varying) column of `inferred` `(..., q)` with `target`
+    `(...)`; 0 where nothing varies."""
+    columns = inferred.reshape(-1, inferred.shape[-1])
+    values = np.asarray(target, np.float64).reshape(-1)
+    r = [abs(pearson(column, values)) for column in columns.T]
+    finite = [value for value in r if np.isfinite(value)]
+    return max(finite, default=0.0)
 
 
 def format_report(scores: list[ProcessScore], argv: tuple[str, ...]) -> str:
@@ -128,12 +146,13 @@ def format_report(scores: list[ProcessScore], argv: tuple[str, ...]) -> str:
              f"(train flags: {shown}); F1 FN-VAE / CI test",
              f"{'size':<6}{'change':<16}{'seed':>4}"
              + "".join(f"{key:>12}" for key in SHOWN_MASKS)
-             + f"{'|r| θs':>8}{'|r| θr':>8}{'s_min':>7}{'s':>6}"]
+             + f"{'|r| θs':>8}{'|r| θr':>8}{'θr~r-1':>8}{'s_min':>7}{'s':>6}"]
     for score in scores:
         lines.append(f"{score.size:<6}{score.change:<16}{score.process_seed:>4}"
                      + "".join(f"{score.f1[k]:>7.2f}/{score.baseline_f1[k]:.2f}"
                                for k in SHOWN_MASKS)
                      + f"{score.r_theta_s:>8.2f}{score.r_theta_r:>8.2f}"
+                     + f"{score.r_theta_r_last_reward:>8.2f}"
                      + f"{'yes' if score.s_min_exact else 'no':>7}{score.seconds:>6.0f}")
     for size in dict.fromkeys(score.size for score in scores):
         group = [score for score in scores if score.size == size]
@@ -147,7 +166,8 @@ def format_report(scores: list[ProcessScore], argv: tuple[str, ...]) -> str:
             lines.append(f"  {key:<11} {np.mean(model):.2f} / {min(model):.2f} | "
                          f"{np.mean(base):.2f} / {min(base):.2f}{goal}")
         for name, values in (("|r| θ^s", [s.r_theta_s for s in group]),
-                             ("|r| θ^r", [s.r_theta_r for s in group])):
+                             ("|r| θ^r", [s.r_theta_r for s in group]),
+                             ("θ^r ~ r_t-1", [s.r_theta_r_last_reward for s in group])):
             lines.append(f"  {name:<11} {np.mean(values):.2f} / {min(values):.2f}")
         lines.append(f"  s_min exact {sum(s.s_min_exact for s in group)} of {len(group)}")
     return "\n".join(lines)
