@@ -192,20 +192,18 @@ def render_frame(env: gym.Env, image_size: int) -> np.ndarray:
 def _make(env_id: str, task: str, pixels: bool, image_size: int, kwargs: dict[str, Any]
           ) -> gym.Env:
     """`gym.make`, with rgb_array rendering at the image size in pixel mode where it is taken."""
-    attempts = [kwargs]
-    if pixels:
-        rendering = {"render_mode": "rgb_array", **kwargs}
-        attempts = [{"width": image_size, "height": image_size, **rendering}, rendering]
-    for index, arguments in enumerate(attempts):
-        try:
-            return gym.make(env_id, **arguments)
-        except gym.error.Error as error:
-            raise ValueError(f"{task}: {error}; register it first (e.g. with --env-module)"
-                             ) from error
-        except TypeError as error:  # an argument the env's constructor does not take
-            if index + 1 == len(attempts):
-                raise ValueError(f"{task}: {error}; check --task-options") from error
-    raise AssertionError("unreachable")
+    arguments = {"render_mode": "rgb_array", **kwargs} if pixels else kwargs
+    try:
+        if pixels:
+            try:
+                return gym.make(env_id, width=image_size, height=image_size, **arguments)
+            except TypeError:
+                pass  # no width / height: it renders at its own size, resized after
+        return gym.make(env_id, **arguments)
+    except gym.error.Error as error:
+        raise ValueError(f"{task}: {error}; register it first (e.g. with --env-module)") from error
+    except TypeError as error:  # an argument the env's constructor does not take
+        raise ValueError(f"{task}: {error}; check --task-options") from error
 
 
 def _probe(env_id: str, task: str, pixels: bool, image_size: int, kwargs: dict[str, Any],
