@@ -49,8 +49,8 @@ def evaluate(env: gym.Env, train_env: gym.Env, spec: EnvSpec, perception: Percep
     share_process(train_env, env)
     perception.reset()
     returns, successes, frames = [], [], []
-    inferred, truths, distances = [], [], []
-    distance = GoalDistances()
+    inferred, truths, goal_distances = [], [], []
+    tracker = GoalDistances()
     assert isinstance(env.action_space, gym.spaces.Box)
     for episode in range(episodes):
         obs, info = env.reset()  # seeded at its first reset only, like the training env
@@ -68,14 +68,14 @@ def evaluate(env: gym.Env, train_env: gym.Env, spec: EnvSpec, perception: Percep
                 frames.append(env.render())
             total += float(reward)
             success |= bool(info.get("success", False))
-            distance.update(info)
+            tracker.update(info)
             done = terminated or truncated
             percept = perception.observe(obs, action, float(reward), False,
                                          change_point(spec, False, int(info["global_step"])))
         returns.append(total)
         successes.append(success)
-        distances.append(distance.metrics("eval"))
-        distance.reset()
+        goal_distances.append(tracker.metrics("eval"))
+        tracker.reset()
     if video_path is not None and frames:
         from pixel_fans.viz.video import save_video
 
@@ -83,7 +83,7 @@ def evaluate(env: gym.Env, train_env: gym.Env, spec: EnvSpec, perception: Percep
     metrics = {"eval/return": float(np.mean(returns)), "eval/return_std": float(np.std(returns))}
     if "success" in info:
         metrics["eval/success"] = float(np.mean(successes))
-    metrics.update(mean_metrics(distances))
+    metrics.update(mean_metrics(goal_distances))
     if inferred:
         metrics.update(theta_correlations(spec, np.stack(inferred), np.stack(truths)))
     return metrics

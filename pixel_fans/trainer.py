@@ -99,7 +99,6 @@ class Trainer:
         self.step = 0
         self.policy_steps = 0
         self.episodes = 0
-        self.evaluations = 0
         self.next_checkpoint = config.checkpoint_every
         self.next_eval = config.eval_every if config.eval_every > 0 else config.total_steps
         self.latest: dict[str, float] = {}
@@ -420,7 +419,6 @@ class Trainer:
         metrics = evaluate(self.eval_env, self.env, self.spec, self.eval_perception,
                            lambda percept, theta: self._act(percept, theta, True),
                            config.eval_episodes, video)
-        self.evaluations += 1
         self.last_eval, self.last_eval_step = metrics, self.policy_steps
         self._log(metrics)
 
@@ -446,7 +444,7 @@ class Trainer:
         return {
             "config": self.config.to_json(),
             "step": self.step, "policy_steps": self.policy_steps, "episodes": self.episodes,
-            "evaluations": self.evaluations, "next_checkpoint": self.next_checkpoint,
+            "next_checkpoint": self.next_checkpoint,
             "next_eval": self.next_eval, "mid_episode": mid_episode, "finished": finished,
             "model": self.updater.state_dict() if self.updater is not None else None,
             "sac": self.sac.state_dict(), "inputs": self.inputs.state_dict(),
@@ -465,7 +463,7 @@ class Trainer:
                                self.config.keep_checkpoints)
 
     def restore(self, state: dict[str, Any]) -> None:
-        for name in ("step", "policy_steps", "episodes", "evaluations", "next_checkpoint",
+        for name in ("step", "policy_steps", "episodes", "next_checkpoint",
                      "next_eval"):
             setattr(self, name, int(state[name]))
         if self.updater is not None and self.model is not None:
