@@ -1,6 +1,6 @@
 """`python -m pixel_fans.train`: parse the flags, check them, and call `run()`.
 
-Everything that trains lives in `pixel_fans.trainer`; this file only turns a command line into a
+Everything that trains lives in `pixel_fans.run.loop`; this file only turns a command line into a
 `TrainConfig` (flags over the preset's defaults over the dataclass defaults) and turns the errors
 a user can act on into one line on stderr (docs/troubleshooting.md lists them). Exit status:
 0 done; 2 bad input or setup (flags, task, GL backend, run dir, resume target, a refused
@@ -19,8 +19,8 @@ from typing import NoReturn
 
 import torch
 
-from pixel_fans.cli import add_dataclass_arguments, dataclass_from_namespace
-from pixel_fans.config import PRESETS, TrainConfig, preset_defaults
+from pixel_fans.run.cli import add_dataclass_arguments, dataclass_from_namespace
+from pixel_fans.run.config import PRESETS, TrainConfig, preset_defaults
 
 USAGE_ERROR = 2
 DIVERGED = 3
@@ -73,7 +73,7 @@ def given_fields(argv: Sequence[str] | None = None) -> set[str]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     config = parse_config(argv)
-    from pixel_fans.run_setup import RESUME_OVERRIDES
+    from pixel_fans.run.setup import RESUME_OVERRIDES
 
     overrides: set[str] = set()
     if config.resume:
@@ -85,11 +85,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _fail(f"error: {flags}: a resumed run keeps its saved config (only {allowed} "
                          "may be given with --resume); start a new run to change it",
                          USAGE_ERROR)
-    from pixel_fans.checkpoint import NoCheckpoint, UnsafeCheckpoint
     from pixel_fans.envs.rendering import RenderingUnavailable
-    from pixel_fans.interrupts import EXIT_CODES, RunInterrupted
-    from pixel_fans.run_setup import UsageError
-    from pixel_fans.trainer import TrainingDiverged, run
+    from pixel_fans.run.checkpoint import NoCheckpoint, UnsafeCheckpoint
+    from pixel_fans.run.interrupts import EXIT_CODES, RunInterrupted
+    from pixel_fans.run.loop import TrainingDiverged, run
+    from pixel_fans.run.setup import UsageError
 
     try:
         run(config, resume_overrides=overrides)

@@ -3,8 +3,8 @@
 import json
 from pathlib import Path
 
-from pixel_fans.config import TrainConfig, preset_defaults
-from pixel_fans.trainer import run
+from pixel_fans.run.config import TrainConfig, preset_defaults
+from pixel_fans.run.loop import run
 
 
 def debug_run(folder: Path, method: str) -> Path:

@@ -7,8 +7,8 @@ import pytest
 from run_helpers import debug_run
 
 from pixel_fans.bench.replay_theta import main, replay_correlations
-from pixel_fans.checkpoint import load_latest
-from pixel_fans.trained_run import RunDirError
+from pixel_fans.run.checkpoint import load_latest
+from pixel_fans.run.restore import RunDirError
 
 
 def test_replay_theta_scores_fans_runs_and_refuses_the_rest(

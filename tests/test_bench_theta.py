@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 from pixel_fans.bench.theta import report
-from pixel_fans.config import TrainConfig, preset_defaults
+from pixel_fans.run.config import TrainConfig, preset_defaults
 
 
 def test_theta_report_covers_every_factor_at_every_step(tmp_path: Path,

@@ -7,7 +7,8 @@ import pytest
 from run_helpers import debug_run
 
 from pixel_fans.bench.theta_use import main, theta_use
-from pixel_fans.trained_run import RunDirError, restore_trainer
+from pixel_fans.run.loop import restore_trainer
+from pixel_fans.run.restore import RunDirError
 
 
 def test_theta_use_measures_fans_and_oracle_policies_and_refuses_sac(
@@ -20,7 +21,7 @@ def test_theta_use_measures_fans_and_oracle_policies_and_refuses_sac(
     for method in ("fans", "oracle"):
         result = theta_use(runs / f"cheetah-{method}", samples=256, seed=0)
         trainer, _ = restore_trainer(runs / f"cheetah-{method}", "cpu")
-        inputs = trainer.inputs
+        inputs = trainer.agent.inputs
         trainer.close()
         assert inputs is not None
         assert result.theta_inputs == inputs.input_dim - len(inputs.state_index) > 0

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from pixel_fans.checkpoint import (
+from pixel_fans.run.checkpoint import (
     FORMAT_VERSION,
     NoCheckpoint,
     UnsafeCheckpoint,

@@ -12,11 +12,10 @@ from run_helpers import debug_config, metrics
 
 from pixel_fans.agent import SAC, ReplayBuffer, SACBatch, SACConfig
 from pixel_fans.bench.theta_use import theta_use
-from pixel_fans.config import TrainConfig, preset_defaults
 from pixel_fans.envs import make_env
+from pixel_fans.run.config import TrainConfig, preset_defaults
+from pixel_fans.run.loop import restore_trainer, run
 from pixel_fans.train import parse_config
-from pixel_fans.trained_run import restore_trainer
-from pixel_fans.trainer import run
 
 SYMBOLIC = "half_cheetah_wind_aep"
 CHANGE_AT = 20  # the within-episode change point of every episode
@@ -113,10 +112,10 @@ def test_held_critic_runs_resume_exactly_train_on_other_theta_and_are_measured_s
     trainer, _ = restore_trainer(tmp_path / "straight", "cpu")
     try:
         batch = trainer.replay.sample_transitions(256, np.random.default_rng(0), held=True)
-        held_inputs = trainer.inputs(batch["obs"], batch["held_theta_s"], batch["held_theta_r"],
-                                     batch["theta_true"])
+        held_inputs = trainer.agent.inputs(batch["obs"], batch["held_theta_s"],
+                                           batch["held_theta_r"], batch["theta_true"])
         with torch.no_grad():
-            q = torch.min(*trainer.sac.critic(torch.as_tensor(held_inputs),
+            q = torch.min(*trainer.agent.sac.critic(torch.as_tensor(held_inputs),
                                               torch.as_tensor(batch["action"])))
     finally:
         trainer.close()

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from pixel_fans.envs.registry import make_env
-from pixel_fans.evaluation import theta_correlations
+from pixel_fans.run.evaluation import theta_correlations
 
 
 def test_theta_correlation_takes_the_best_inferred_dimension_whatever_its_sign() -> None:
@@ -33,7 +33,7 @@ def test_a_constant_float32_factor_counts_as_constant() -> None:
 
 
 def test_goal_distances_keep_each_episodes_final_and_smallest_value() -> None:
-    from pixel_fans.progress import GoalDistances, mean_metrics
+    from pixel_fans.run.progress import GoalDistances, mean_metrics
 
     distances = GoalDistances()
     for value in (0.3, 0.1, 0.2):

@@ -12,8 +12,7 @@ from run_helpers import debug_config, metrics
 from pixel_fans.envs import make_env
 from pixel_fans.envs.base import EpisodeEnded
 from pixel_fans.examples.drifting_goal import DriftingGoal
-from pixel_fans.trained_run import restore_trainer
-from pixel_fans.trainer import run
+from pixel_fans.run.loop import restore_trainer, run
 
 TASK = "gym:CountingDriftingGoal-v0"
 
@@ -67,9 +66,9 @@ def test_a_users_env_runs_on_across_episodes_and_its_theta_reaches_the_run(
         assert {round(float(v), 6) for v in stored} <= {round(goal(i), 6)
                                                         for i in range(trained.resets)}
         if method == "oracle":  # the Oracle's inputs: the two states and the goal
-            assert trainer.inputs is not None and trainer.inputs.input_dim == 3
+            assert trainer.agent.inputs is not None and trainer.agent.inputs.input_dim == 3
             state = trainer.replay.stored("obs")[:1].repeat(2, 0)
-            inputs = trainer.inputs(state, None, None, np.array([[goal(0)], [goal(5)]]))
+            inputs = trainer.agent.inputs(state, None, None, np.array([[goal(0)], [goal(5)]]))
             assert np.array_equal(inputs[0, :2], inputs[1, :2])
             assert inputs[0, 2] != inputs[1, 2]  # the goal is an input, and only the goal
     finally:
@@ -146,7 +145,7 @@ if "StatefulDriftingGoal-v0" not in gym.registry:
 
 
 def test_a_stateful_gym_env_resumes_exactly(tmp_path: Path) -> None:
-    from pixel_fans.config import TrainConfig, preset_defaults
+    from pixel_fans.run.config import TrainConfig, preset_defaults
 
     options = dict(task="gym:StatefulDriftingGoal-v0", method="oracle", init_episodes=2,
                    total_steps=200, eval_every=100, eval_episodes=2)

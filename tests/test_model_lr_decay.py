@@ -5,10 +5,9 @@ from pathlib import Path
 import pytest
 from run_helpers import debug_config, metrics
 
-from pixel_fans.config import TrainConfig, preset_defaults
-from pixel_fans.run_setup import UsageError, check_values
-from pixel_fans.trained_run import restore_trainer
-from pixel_fans.trainer import run
+from pixel_fans.run.config import TrainConfig, preset_defaults
+from pixel_fans.run.loop import restore_trainer, run
+from pixel_fans.run.setup import UsageError, check_values
 
 SYMBOLIC = dict(task="half_cheetah_wind_aep", pixels=False)
 
@@ -18,10 +17,10 @@ def test_learning_rates_fall_by_the_factor_per_episode_and_resume_exactly(
     run(debug_config(tmp_path, "straight", model_lr_decay=0.5, **SYMBOLIC))
     trainer, _ = restore_trainer(tmp_path / "straight", device="cpu")
     try:
-        assert trainer.updater is not None
+        assert trainer.agent.updater is not None
         episodes = trainer.episodes - trainer.config.init_episodes
         assert episodes >= 2
-        groups = trainer.updater.optimizer.param_groups
+        groups = trainer.agent.updater.optimizer.param_groups
         for group in groups:
             assert group["lr"] == pytest.approx(group["initial_lr"] * 0.5 ** episodes)
         assert groups[0]["initial_lr"] == trainer.model.config.learning_rate

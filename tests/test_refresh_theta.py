@@ -7,9 +7,9 @@ import pytest
 import torch
 from run_helpers import debug_config, metrics
 
-from pixel_fans.config import TrainConfig, preset_defaults
+from pixel_fans.run.config import TrainConfig, preset_defaults
+from pixel_fans.run.loop import Trainer, run
 from pixel_fans.seeding import seed_everything
-from pixel_fans.trainer import Trainer, run
 
 SYMBOLIC = "half_cheetah_wind_aep"
 
@@ -25,7 +25,7 @@ def test_a_refresh_by_the_model_that_filled_the_replay_changes_nothing(
         trainer.initialise()
         keys = ("theta_s", "theta_r", "latent_state") if pixels else ("theta_s", "theta_r")
         before = {key: trainer.replay.stored(key).copy() for key in keys}
-        trainer.refresh_replay_theta()
+        trainer.agent.relabel(trainer.replay)
         for key in keys:
             np.testing.assert_allclose(trainer.replay.stored(key), before[key], atol=1e-5)
     finally:

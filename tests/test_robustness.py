@@ -27,8 +27,8 @@ import pytest
 import torch
 from rerun.chunk import RrdReader
 
-from pixel_fans.checkpoint import FORMAT_VERSION, checkpoint_paths, load_checkpoint, load_latest
-from pixel_fans.config import preset_defaults
+from pixel_fans.run.checkpoint import FORMAT_VERSION, checkpoint_paths, load_checkpoint, load_latest
+from pixel_fans.run.config import preset_defaults
 from pixel_fans.train import main
 from pixel_fans.viz.__main__ import find_recordings
 from pixel_fans.viz.screenshot import headless_viewer

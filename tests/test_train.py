@@ -9,13 +9,11 @@ import pytest
 import torch
 from run_helpers import debug_config, metrics
 
-from pixel_fans.config import TrainConfig, preset_defaults
-from pixel_fans.features import PolicyInputs
-from pixel_fans.model_training import model_config
+from pixel_fans.agent.inputs import PolicyInputs
+from pixel_fans.run.config import TrainConfig, model_config, preset_defaults
+from pixel_fans.run.loop import Trainer, restore_trainer, run
 from pixel_fans.seeding import seed_everything
 from pixel_fans.train import main, parse_config
-from pixel_fans.trained_run import restore_trainer
-from pixel_fans.trainer import Trainer, run
 
 SYMBOLIC = "half_cheetah_wind_aep"
 
@@ -68,7 +66,7 @@ def test_critic_grad_clip_reaches_sac_and_the_saved_config(tmp_path: Path) -> No
     run(debug_config(tmp_path, task=SYMBOLIC, method="sac", critic_grad_clip=10.0,
                      total_steps=60, eval_every=0))
     trainer, _ = restore_trainer(tmp_path / "run", "cpu")
-    assert trainer.sac.config.critic_grad_clip == 10.0
+    assert trainer.agent.sac.config.critic_grad_clip == 10.0
     trainer.close()
     assert any("sac/critic_grad_norm" in row for row in metrics(tmp_path / "run"))
     assert parse_config([]).critic_grad_clip == 0.0  # unclipped unless asked
@@ -80,7 +78,7 @@ def test_input_clip_bounds_the_policy_inputs_and_older_runs_stay_unclipped(tmp_p
     def inputs_far_out() -> np.ndarray:
         """The Oracle's inputs for a state 50 s.d. above and a θ 50 s.d. below the init data."""
         trainer, _ = restore_trainer(tmp_path / "run", "cpu")
-        inputs = trainer.inputs
+        inputs = trainer.agent.inputs
         trainer.close()
         state = inputs.state_norm.loc + 50 * inputs.state_norm.scale
         theta = inputs.theta_norm.loc - 50 * inputs.theta_norm.scale
@@ -108,7 +106,7 @@ def test_standardize_theta_gives_fans_the_initial_theta_at_unit_scale_and_resume
     trainer = Trainer(config, tmp_path / "initialised", torch.device("cpu"))
     try:
         trainer.initialise()  # the replay holds the initialisation episodes only
-        replay, inputs = trainer.replay, trainer.inputs
+        replay, inputs = trainer.replay, trainer.agent.inputs
         assert inputs is not None and inputs.inferred_norm is not None
         theta_s, theta_r = replay.stored("theta_s"), replay.stored("theta_r")
         given = inputs(replay.stored("obs"), theta_s, theta_r, replay.stored("theta_true"))
@@ -131,7 +129,7 @@ def test_policy_inputs_saved_before_theta_standardisation_take_theta_as_given(
         tmp_path: Path) -> None:
     run(debug_config(tmp_path, task=SYMBOLIC, pixels=False, total_steps=60, eval_every=0))
     trainer, _ = restore_trainer(tmp_path / "run", "cpu")
-    state = trainer.inputs.state_dict()
+    state = trainer.agent.inputs.state_dict()
     trainer.close()
     assert state.pop("inferred_norm") is None
     inputs = PolicyInputs.from_state(state, input_clip=10.0)

@@ -9,19 +9,15 @@ import pytest
 import torch
 from run_helpers import debug_config
 
-from pixel_fans.acting import Perception
-from pixel_fans.config import TrainConfig, preset_defaults
+from pixel_fans.agent.perception import Perception
+from pixel_fans.agent.relabel import relabel_replay
 from pixel_fans.envs import make_env
-from pixel_fans.model_training import (
-    build_model,
-    burn_in_carry,
-    chain_carry,
-    relabel_replay,
-    to_model_batch,
-)
+from pixel_fans.model import FNVAE
+from pixel_fans.model.training import burn_in_carry, chain_carry, to_model_batch
+from pixel_fans.run.config import TrainConfig, model_config, preset_defaults
+from pixel_fans.run.loop import Trainer, run
 from pixel_fans.seeding import seed_everything
 from pixel_fans.train import main
-from pixel_fans.trainer import Trainer, run
 
 CPU = torch.device("cpu")
 CHEETAHS = ("half_cheetah_wind_aep", "half_cheetah_speed_aep", "half_cheetah_wind_speed_aep")
@@ -34,7 +30,7 @@ def test_theta_sizes_are_config_never_the_tasks_factor_count(preset: str) -> Non
         env, spec = make_env(task, seed=0)
         env.close()
         config = TrainConfig(**{**preset_defaults(preset), "task": task, "pixels": False})
-        dims = build_model(config, spec, CPU).dims
+        dims = FNVAE(spec, model_config(config)).dims
         sizes[task] = (dims.theta_s_dim, dims.theta_r_dim)
         assert sizes[task] != (len(spec.theta_s_names), len(spec.theta_r_names)), task
     assert len(set(sizes.values())) == 1, sizes

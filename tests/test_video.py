@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from pixel_fans.envs import make_env
-from pixel_fans.viz import save_video
+from pixel_fans.run.video import save_video
 
 
 def cheetah_frames(count: int) -> list[np.ndarray]:

@@ -17,15 +17,14 @@ from typing import Any
 import cv2
 import numpy as np
 import pytest
-import torch
 from rerun.chunk import RrdReader
 
-from pixel_fans.config import TrainConfig, preset_defaults
 from pixel_fans.envs import make_env
 from pixel_fans.envs.registry import get_task
 from pixel_fans.envs.spec import EnvSpec
-from pixel_fans.model_training import build_model
-from pixel_fans.trainer import run
+from pixel_fans.model import FNVAE
+from pixel_fans.run.config import TrainConfig, model_config, preset_defaults
+from pixel_fans.run.loop import run
 from pixel_fans.viz import summarize
 from pixel_fans.viz.__main__ import main as viz_main
 from pixel_fans.viz.replay import replay
@@ -151,7 +150,7 @@ def trained(tmp_path_factory: pytest.TempPathFactory) -> Trained:
     env, spec = make_env(TASK, pixels=True, image_size=config.image_size,
                          frame_stack=config.frame_stack)
     env.close()
-    dims = build_model(config, spec, torch.device("cpu")).dims
+    dims = FNVAE(spec, model_config(config)).dims
     return Trained(config, run_dir, spec, dims.theta_s_dim, dims.theta_r_dim)
 
 

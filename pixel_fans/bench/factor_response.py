@@ -30,12 +30,11 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from pixel_fans.acting import change_point
-from pixel_fans.checkpoint import NoCheckpoint
+from pixel_fans.agent.perception import Perception, change_point
 from pixel_fans.envs.base import NonStationaryEnv
-from pixel_fans.evaluation import theta_vector, to_env_action
-from pixel_fans.trained_run import RunDirError, restore_trainer
-from pixel_fans.trainer import Trainer
+from pixel_fans.run.checkpoint import NoCheckpoint
+from pixel_fans.run.evaluation import theta_vector, to_env_action
+from pixel_fans.run.restore import LoadedRun, RunDirError, load
 
 
 @dataclass(frozen=True)
@@ -78,39 +77,43 @@ def factor_response(run_dir: Path, factor: str, values: list[float], episodes: i
                     told: float | None = None) -> Response:
     """The newest checkpoint of `run_dir` with `factor` held at each of `values` (and, for an
     Oracle run with `told`, read as `told` in its θ input)."""
-    trainer, _ = restore_trainer(run_dir, device="cpu")
+    loaded = load(run_dir, device="cpu")
+    config, spec = loaded.config, loaded.spec
+    wrapped = loaded.make_env()
     try:
-        env = trainer.eval_env.unwrapped
+        env = wrapped.unwrapped
         if not isinstance(env, NonStationaryEnv):
-            raise RunDirError(f"{run_dir} trained on {trainer.config.task}, which has no change "
+            raise RunDirError(f"{run_dir} trained on {config.task}, which has no change "
                               "factors to hold")
-        if factor not in trainer.spec.theta_names:
-            raise RunDirError(f"{run_dir}: {trainer.config.task} has no factor {factor!r}; its "
-                              f"factors are {', '.join(trainer.spec.theta_names)}")
-        if told is not None and trainer.config.method != "oracle":
-            raise RunDirError(f"{run_dir} is a {trainer.config.method} run; --told sets the "
+        if factor not in spec.theta_names:
+            raise RunDirError(f"{run_dir}: {config.task} has no factor {factor!r}; its "
+                              f"factors are {', '.join(spec.theta_names)}")
+        if told is not None and config.method != "oracle":
+            raise RunDirError(f"{run_dir} is a {config.method} run; --told sets the "
                               "Oracle's θ input: pass oracle runs only")
-        told_index = trainer.spec.theta_names.index(factor)
+        told_index = spec.theta_names.index(factor)
+        perception = loaded.agent.new_perception()
         returns: dict[float, float] = {}
         info_means: dict[float, float] = {}
         for value in values:
             env.hold_factors({factor: value})
-            trainer.eval_perception.reset()
-            totals, readings = zip(*(_episode(trainer, info_key, from_step, told_index, told)
+            perception.reset()
+            totals, readings = zip(*(_episode(loaded, wrapped, perception, info_key, from_step,
+                                              told_index, told)
                                      for _ in range(episodes)), strict=True)
             returns[value] = float(np.mean(totals))
             if info_key is not None:
                 info_means[value] = float(np.mean(readings))
-        return Response(run_dir.name, trainer.config.method, told, returns, info_means)
+        return Response(run_dir.name, config.method, told, returns, info_means)
     finally:
-        trainer.close()
+        wrapped.close()
 
 
-def _episode(trainer: Trainer, info_key: str | None, from_step: int, told_index: int,
-             told: float | None) -> tuple[float, float]:
+def _episode(loaded: LoadedRun, env: gym.Env, perception: Perception, info_key: str | None,
+             from_step: int, told_index: int, told: float | None) -> tuple[float, float]:
     """One evaluation episode: its return and the mean of `info[info_key]` from `from_step`;
     with `told`, the policy's true θ reads `told` at `told_index`."""
-    env, spec, perception = trainer.eval_env, trainer.spec, trainer.eval_perception
+    spec = loaded.spec
     assert isinstance(env.action_space, gym.spaces.Box)
     obs, info = env.reset()
     percept = perception.observe(obs, np.zeros(spec.action_dim), 0.0, True, True)
@@ -119,7 +122,7 @@ def _episode(trainer: Trainer, info_key: str | None, from_step: int, told_index:
         theta = theta_vector(spec, info)
         if told is not None:
             theta[told_index] = told
-        action = trainer.policy_action(percept, theta)
+        action = loaded.agent.act(percept, theta, deterministic=True)
         obs, reward, terminated, truncated, info = env.step(to_env_action(action,
                                                                           env.action_space))
         if info_key is not None:

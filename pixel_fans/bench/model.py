@@ -32,9 +32,9 @@ import torch
 from pixel_fans.agent.replay import ReplayBuffer
 from pixel_fans.envs import make_env
 from pixel_fans.envs.spec import EnvSpec
-from pixel_fans.evaluation import to_env_action
 from pixel_fans.model import FNVAE, FNVAEConfig
-from pixel_fans.model_training import ModelUpdater, to_model_batch
+from pixel_fans.model.training import ModelUpdater, to_model_batch
+from pixel_fans.run.evaluation import to_env_action
 
 Batch = dict[str, torch.Tensor]
 

@@ -17,9 +17,10 @@ from pathlib import Path
 import numpy as np
 
 from pixel_fans.bench.factor_response import run_dirs, runs_parser
-from pixel_fans.checkpoint import NoCheckpoint
-from pixel_fans.evaluation import pearson
-from pixel_fans.trained_run import RunDirError, load_config, restore_trainer
+from pixel_fans.run.checkpoint import NoCheckpoint
+from pixel_fans.run.evaluation import pearson
+from pixel_fans.run.loop import restore_trainer
+from pixel_fans.run.restore import RunDirError, load_config
 
 
 def replay_correlations(run_dir: Path, bins: int) -> dict[tuple[str, str], list[float]]:

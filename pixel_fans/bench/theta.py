@@ -21,10 +21,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pixel_fans.config import TrainConfig, preset_defaults
-from pixel_fans.evaluation import pearson, theta_correlations
+from pixel_fans.run.config import TrainConfig, preset_defaults
+from pixel_fans.run.evaluation import pearson, theta_correlations
+from pixel_fans.run.loop import Trainer
 from pixel_fans.seeding import seed_everything
-from pixel_fans.trainer import Trainer
 
 STEPS_IN_EPISODE = (0, 1, 5, 10, 25, 49)
 

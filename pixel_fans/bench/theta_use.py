@@ -21,8 +21,9 @@ import numpy as np
 import torch
 
 from pixel_fans.bench.factor_response import run_dirs, runs_parser
-from pixel_fans.checkpoint import NoCheckpoint
-from pixel_fans.trained_run import RunDirError, load_config, restore_trainer
+from pixel_fans.run.checkpoint import NoCheckpoint
+from pixel_fans.run.loop import restore_trainer
+from pixel_fans.run.restore import RunDirError, load_config
 
 THETA_METHODS = ("fans", "oracle")
 
@@ -50,19 +51,19 @@ def theta_use(run_dir: Path, samples: int, seed: int) -> ThetaUse:
                           "fans or oracle runs")
     trainer, _ = restore_trainer(run_dir, device="cpu")
     try:
-        assert trainer.inputs is not None and trainer.sac is not None
+        assert trainer.agent.inputs is not None and trainer.agent.sac is not None
         rng = np.random.default_rng(seed)
-        held = trainer.config.critics_on_held_theta
+        held = trainer.agent.config.critics_on_held_theta
         batch = trainer.replay.sample_transitions(samples, rng, held=held)
         state = batch["latent_state" if trainer.spec.pixels else "obs"]
 
         def inputs_with(theta: str) -> torch.Tensor:
-            assert trainer.inputs is not None
-            return torch.as_tensor(trainer.inputs(state, batch.get(f"{theta}theta_s"),
+            assert trainer.agent.inputs is not None
+            return torch.as_tensor(trainer.agent.inputs(state, batch.get(f"{theta}theta_s"),
                                                   batch.get(f"{theta}theta_r"),
                                                   batch["theta_true"]))
 
-        first_theta = len(trainer.inputs.state_index)
+        first_theta = len(trainer.agent.inputs.state_index)
         order = rng.permutation(samples)
 
         def shuffled(inputs: torch.Tensor) -> torch.Tensor:
@@ -74,10 +75,10 @@ def theta_use(run_dir: Path, samples: int, seed: int) -> ThetaUse:
         critic_inputs = inputs_with("held_") if held else inputs  # what each critic trained on
         action = torch.as_tensor(batch["action"]).float()
         with torch.no_grad():
-            q = torch.min(*trainer.sac.critic(critic_inputs, action))
-            q_other = torch.min(*trainer.sac.critic(shuffled(critic_inputs), action))
-            mean = trainer.sac.actor(inputs)[0]
-            mean_other = trainer.sac.actor(shuffled(inputs))[0]
+            q = torch.min(*trainer.agent.sac.critic(critic_inputs, action))
+            q_other = torch.min(*trainer.agent.sac.critic(shuffled(critic_inputs), action))
+            mean = trainer.agent.sac.actor(inputs)[0]
+            mean_other = trainer.agent.sac.actor(shuffled(inputs))[0]
         return ThetaUse(run_dir.name, method, inputs.shape[1] - first_theta, float(q.std()),
                         float((q - q_other).abs().mean()),
                         float((mean - mean_other).abs().mean()))

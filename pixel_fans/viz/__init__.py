@@ -11,7 +11,6 @@ from pixel_fans.viz.blueprint import build_blueprint, container_names, view_name
 from pixel_fans.viz.recorder import RerunRecorder
 from pixel_fans.viz.screenshot import Screenshot, UnknownView, ViewerError, take_screenshot
 from pixel_fans.viz.summary import RecordingSummary, format_summary, summarize
-from pixel_fans.viz.video import save_video
 
 __all__ = [
     "RecordingSummary",
@@ -22,7 +21,6 @@ __all__ = [
     "build_blueprint",
     "container_names",
     "format_summary",
-    "save_video",
     "summarize",
     "take_screenshot",
     "view_names",

@@ -101,9 +101,9 @@ def _open_in_viewer(rrds: list[Path]) -> int:
 
 def _replay(args: argparse.Namespace) -> Path:
     """Run `--replay`; the recording it wrote. Bad run directories become BadInput."""
-    from pixel_fans.checkpoint import NoCheckpoint
-    from pixel_fans.run_setup import UsageError
-    from pixel_fans.trained_run import RunDirError
+    from pixel_fans.run.checkpoint import NoCheckpoint
+    from pixel_fans.run.restore import RunDirError
+    from pixel_fans.run.setup import UsageError
     from pixel_fans.viz.replay import DEFAULT_EPISODES, replay
 
     if not args.run.is_dir():

@@ -9,11 +9,11 @@ from typing import Any
 import numpy as np
 import torch
 
-from pixel_fans.acting import Percept
-from pixel_fans.config import TrainConfig
+from pixel_fans.agent.perception import Percept
 from pixel_fans.encoders.cnn import frames_to_uint8
 from pixel_fans.envs.spec import EnvSpec
 from pixel_fans.model import FNVAE
+from pixel_fans.run.config import TrainConfig
 from pixel_fans.viz.recorder import RerunRecorder
 from pixel_fans.viz.recording_files import unused_path
 

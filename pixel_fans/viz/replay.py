@@ -1,8 +1,8 @@
 """`python -m pixel_fans.viz --replay RUN_DIR`: roll a trained checkpoint out and record it.
 
-The run is rebuilt by `pixel_fans.trained_run.restore_trainer`, and the rollout uses the
-trainer's evaluation env and perception, which `restore` leaves untouched: a fresh env and a fresh
-FN-VAE carry, so a replay of one checkpoint repeats exactly. The deterministic policy acts, as in
+The agent is loaded by `pixel_fans.run.restore.load`, and the rollout uses a fresh env, seeded as
+training's evaluation env, and a fresh FN-VAE carry, so a replay of one checkpoint repeats
+exactly. The deterministic policy acts, as in
 evaluation.
 
 Every `every`-th step is recorded with `log_step_views`, as training records it: the observed
@@ -22,12 +22,11 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from pixel_fans.acting import change_point
+from pixel_fans.agent.perception import change_point
 from pixel_fans.envs.base import NonStationaryEnv
-from pixel_fans.evaluation import theta_vector, to_env_action
+from pixel_fans.run.evaluation import theta_vector, to_env_action
+from pixel_fans.run.restore import LoadedRun, RunDirError, load
 from pixel_fans.seeding import derive_seed
-from pixel_fans.trained_run import RunDirError, restore_trainer
-from pixel_fans.trainer import Trainer
 from pixel_fans.viz.model_views import build_recorder, log_step_views
 from pixel_fans.viz.recorder import RerunRecorder
 
@@ -61,7 +60,7 @@ def replay(run_dir: Path, episodes: int = DEFAULT_EPISODES, out: Path | None = N
     out: the .rrd to write (default RUN_DIR/replay.rrd); where it exists, `build_recorder` picks
     the next free `STEM.N.rrd` (an earlier recording is never truncated) and the result's `path`
     says which. Raises ReplayError for bad arguments, a directory without config.json or a
-    checkpoint this version's model cannot load (a RunDirError, as `restore_trainer` raises it);
+    checkpoint this version's model cannot load (a RunDirError, as `load` raises it);
     `NoCheckpoint` without checkpoints.
     """
     if episodes < 1 or every < 1:
@@ -69,43 +68,43 @@ def replay(run_dir: Path, episodes: int = DEFAULT_EPISODES, out: Path | None = N
     out = Path(out) if out is not None else Path(run_dir) / REPLAY_NAME
     if out.suffix != ".rrd":
         raise ReplayError(f"--out {out}: the recording must be a .rrd file")
-    trainer, checkpoint = restore_trainer(Path(run_dir), device)
-    config = trainer.config
+    loaded = load(Path(run_dir), device)
+    model = loaded.agent.model
+    sinks = dataclasses.replace(loaded.config, no_rerun=False, rerun_save=str(out),
+                                rerun_spawn=False, rerun_connect=None)
+    recorder = build_recorder(sinks, loaded.spec, run_dir, model)
+    assert recorder is not None  # no_rerun is off
+    env = loaded.make_env()
     try:
-        sinks = dataclasses.replace(config, no_rerun=False, rerun_save=str(out),
-                                    rerun_spawn=False, rerun_connect=None)
-        recorder = build_recorder(sinks, trainer.spec, run_dir, trainer.model)
-        assert recorder is not None  # no_rerun is off
         with recorder:
-            if trainer.model is not None:
+            if model is not None:
                 recorder.set_time(0, 0)
-                recorder.log_graph(trainer.model.graph().to_json())
+                recorder.log_graph(model.graph().to_json())
             assert recorder.save_path is not None
-            return _roll_out(trainer, recorder, episodes, every, recorder.save_path, checkpoint)
+            return _roll_out(loaded, env, recorder, episodes, every, recorder.save_path)
     finally:
-        trainer.close()
+        env.close()
 
 
-def _roll_out(trainer: Trainer, recorder: RerunRecorder, episodes: int, every: int, out: Path,
-              checkpoint: Path) -> ReplayResult:
-    """The episodes themselves (the recorder's sinks are open, the trainer restored)."""
-    env, spec, perception = trainer.eval_env, trainer.spec, trainer.eval_perception
+def _roll_out(loaded: LoadedRun, env: gym.Env, recorder: RerunRecorder, episodes: int,
+              every: int, out: Path) -> ReplayResult:
+    """The episodes themselves (the recorder's sinks are open, the agent restored)."""
+    agent, spec, perception = loaded.agent, loaded.spec, loaded.agent.new_perception()
     fresh = isinstance(env.unwrapped, NonStationaryEnv)
     assert isinstance(env.action_space, gym.spaces.Box), env.action_space
-    perception.reset()
     step, logged = 0, 0
     returns: list[float] = []
     successes: list[bool] = []
     for episode in range(episodes):
         obs, info = env.reset() if fresh else env.reset(
-            seed=derive_seed(trainer.config.seed, f"replay-{episode}"))
+            seed=derive_seed(loaded.config.seed, f"replay-{episode}"))
         percept = perception.observe(obs, np.zeros(spec.action_dim), 0.0, True, True)
         total, success, done = 0.0, False, False
         while not done:
-            action = trainer.policy_action(percept, theta_vector(spec, info))
+            action = agent.act(percept, theta_vector(spec, info), deterministic=True)
             if step % every == 0:
                 recorder.set_time(step, episode)
-                log_step_views(recorder, trainer.model, spec, obs, action, percept, info)
+                log_step_views(recorder, agent.model, spec, obs, action, percept, info)
                 logged += 1
             obs, reward, terminated, truncated, info = env.step(
                 to_env_action(action, env.action_space))
@@ -123,5 +122,5 @@ def _roll_out(trainer: Trainer, recorder: RerunRecorder, episodes: int, every: i
         returns.append(total)
         successes.append(success)
     has_success = "success" in info
-    return ReplayResult(out, checkpoint, step, logged, returns,
+    return ReplayResult(out, loaded.checkpoint, step, logged, returns,
                         successes if has_success else None)

@@ -25,31 +25,22 @@ from typing import Any
 import numpy as np
 import torch
 
-from pixel_fans.acting import Percept, Perception, change_point
-from pixel_fans.agent import SAC, ReplayBuffer, SACBatch, SACConfig
-from pixel_fans.checkpoint import checkpoint_paths, load_latest, save_checkpoint
-from pixel_fans.config import TrainConfig, save_config
-from pixel_fans.envs import make_env
+from pixel_fans.agent import Agent, Percept, ReplayBuffer, change_point
 from pixel_fans.envs.process import load_process_state, process_state
-from pixel_fans.envs.registry import MissingSuite, parse_task_options
 from pixel_fans.envs.schedules import restore_rng, rng_state
-from pixel_fans.evaluation import evaluate, theta_vector, to_env_action
-from pixel_fans.features import PolicyInputs, Standardizer
-from pixel_fans.interrupts import EXIT_CODES, RunInterrupted, StopRequest, stop_on_signals
-from pixel_fans.model_training import (
-    ModelUpdater,
-    build_model,
-    chain_carry,
-    relabel_replay,
-    to_model_batch,
-)
-from pixel_fans.progress import GoalDistances
-from pixel_fans.run_logging import RunLogger
-from pixel_fans.run_setup import (
-    UsageError,
+from pixel_fans.model.training import to_model_batch
+from pixel_fans.run.checkpoint import checkpoint_paths, load_latest, save_checkpoint
+from pixel_fans.run.config import TrainConfig, agent_config, save_config
+from pixel_fans.run.evaluation import evaluate, theta_vector, to_env_action
+from pixel_fans.run.interrupts import EXIT_CODES, RunInterrupted, StopRequest, stop_on_signals
+from pixel_fans.run.logger import RunLogger
+from pixel_fans.run.progress import GoalDistances
+from pixel_fans.run.restore import load_config, misfit_error, set_threads
+from pixel_fans.run.setup import (
     check_rendering,
     check_resume_budget,
     check_values,
+    make_run_env,
     prepare_run,
     resolve_device,
     resolve_pixels,
@@ -73,29 +64,13 @@ class Trainer:
 
     def __init__(self, config: TrainConfig, run_dir: Path, device: torch.device) -> None:
         self.config, self.run_dir, self.device = config, run_dir, device
-        pixels = resolve_pixels(config)
-        env_kwargs: dict[str, Any] = dict(pixels=pixels, image_size=config.image_size,
-                                          frame_stack=config.frame_stack, camera=config.camera)
-        try:
-            env_kwargs.update(parse_task_options(config.task, config.task_options))
-            self.env, self.spec = make_env(config.task, seed=derive_seed(config.seed, "env"),
-                                           **env_kwargs)
-            self.eval_env, _ = make_env(config.task, seed=derive_seed(config.seed, "eval"),
-                                        **env_kwargs)
-        except MissingSuite as error:
-            raise UsageError(str(error)) from error
-        except ValueError as error:  # unknown task, gym id problems, bad sizes
-            raise UsageError(str(error)) from error
-        spec = self.spec
-        self.uses_model = config.method == "fans" or spec.pixels
-        self.model = build_model(config, spec, device) if self.uses_model else None
-        self.updater = ModelUpdater(self.model) if self.model is not None else None
-        self.replay = self._replay_buffer(config.replay_size)
-        self.perception = Perception(self.model, spec, device)
-        self.eval_perception = Perception(self.model, spec, device)
+        self.env, self.spec = make_run_env(config, "env")
+        self.eval_env, _ = make_run_env(config, "eval")
+        self.agent = Agent(self.spec, agent_config(config), device, config.seed)
+        self.model = self.agent.model
+        self.replay = self.agent.replay_buffer(config.replay_size)
+        self.eval_perception = self.agent.new_perception()
         self.rng = np.random.default_rng(derive_seed(config.seed, "trainer"))
-        self.inputs: PolicyInputs | None = None
-        self.sac: SAC | None = None
         self.step = 0
         self.policy_steps = 0
         self.episodes = 0
@@ -106,16 +81,6 @@ class Trainer:
         self.last_eval_step = -1
         self.logger: RunLogger | None = None
         self.distances = GoalDistances()
-
-    def _replay_buffer(self, capacity: int) -> ReplayBuffer:
-        """A replay for this run: with a model, it also stores the inferred θ (and pixel latent
-        states) the agent acted on."""
-        dims, spec = self.model.dims if self.model is not None else None, self.spec
-        return ReplayBuffer.for_spec(
-            spec, capacity=capacity,
-            theta_s_dim=dims.theta_s_dim if dims else None,
-            theta_r_dim=dims.theta_r_dim if dims else None,
-            latent_dim=dims.state_dim if dims and spec.pixels else None)
 
     # --- the two phases --------------------------------------------------------------------
 
@@ -128,7 +93,7 @@ class Trainer:
         """Alg. A2 lines 3-6: random episodes, the model learned on them, the graph fixed."""
         config, spec = self.config, self.spec
         episodes: list[list[tuple[np.ndarray, np.ndarray, float, bool, bool, dict]]] = []
-        scratch = self._replay_buffer(max(config.init_episodes * (spec.episode_length + 1), 2))
+        scratch = self.agent.replay_buffer(max(config.init_episodes * (spec.episode_length + 1), 2))
         # placeholders for the θ (and pixel states) the fitted model labels them with
         blank: dict[str, np.ndarray | None] = dict(theta_s=None, theta_r=None, latent_state=None)
         if self.model is not None:
@@ -161,7 +126,7 @@ class Trainer:
             rows.append((obs, np.zeros(spec.action_dim, np.float32), 0.0, False, False, info))
             episodes.append(rows)
             self.episodes += 1
-        if self.model is not None and self.updater is not None:
+        if self.model is not None:
             self._fit_model(scratch)
         self._fill_replay(episodes)
 
@@ -169,7 +134,7 @@ class Trainer:
         """Alg. A2 line 5. The random episodes carry no θ yet: `RELABELS` times, evenly over the
         updates, the model being fitted labels them with its own θ chain, so that its windows
         start from a θ_{m-1} as acting's steps do (`model_training`)."""
-        assert self.model is not None and self.updater is not None
+        assert self.model is not None
         config = self.config
         length = min(config.sequence_length, len(scratch))
         sample = scratch.sample_sequences(max(config.model_batch, 8), length, self.rng)
@@ -178,7 +143,7 @@ class Trainer:
         for update in range(config.init_updates):
             self.model.anneal(update)
             if update % relabel_every == 0:
-                relabel_replay(self.model, scratch, self.device)
+                self.agent.relabel(scratch)
             values = self._model_update(scratch)
             if (update + 1) % max(config.init_updates // 5, 1) == 0:
                 self._log({f"init/{key}": value for key, value in values.items()})
@@ -191,14 +156,13 @@ class Trainer:
     def _fill_replay(self, episodes: list[list[tuple]]) -> None:
         """Put the initial episodes into replay with the θ the trained model infers for them."""
         spec, states, truths = self.spec, [], []
-        self.perception.reset()
+        self.agent.perception.reset()
         for rows in episodes:
             previous_action, previous_reward = np.zeros(spec.action_dim, np.float32), 0.0
             for index, (obs, action, reward, terminated, truncated, info) in enumerate(rows):
                 first = index == 0
                 change = change_point(spec, first, int(info["global_step"]))
-                percept = self.perception.observe(obs, previous_action, previous_reward, first,
-                                                  change)
+                percept = self.agent.observe(obs, previous_action, previous_reward, first, change)
                 states.append(percept.state)
                 truths.append(theta_vector(spec, info))
                 stored = self._stored(percept, info, change)
@@ -208,37 +172,7 @@ class Trainer:
                     self.replay.add(obs, action, reward, is_first=first, terminated=terminated,
                                     truncated=truncated, **stored)
                 previous_action, previous_reward = action, reward
-        self.inputs = self._policy_inputs(np.stack(states), np.stack(truths))
-        self.sac = SAC(self.inputs.input_dim, spec.action_dim, self._sac_config(), self.device,
-                       seed=derive_seed(self.config.seed, "sac"))
-
-    def _sac_config(self) -> SACConfig:
-        return SACConfig(batch_size=self.config.sac_batch,
-                         critic_grad_clip=self.config.critic_grad_clip)
-
-    def _policy_inputs(self, states: np.ndarray, truths: np.ndarray) -> PolicyInputs:
-        """SAC's inputs, standardised with the initialisation episodes' states, true θ and (with
-        `standardize_theta`, FANS-RL) the θ inferred for them, which the replay holds alone."""
-        config, d = self.config, states.shape[1]
-        state_index: tuple[int, ...] = tuple(range(d))
-        theta_s_index: tuple[int, ...] = ()
-        theta_r_index: tuple[int, ...] = ()
-        if config.method == "fans":
-            assert self.model is not None
-            graph = self.model.graph()
-            theta_s_index = tuple(range(self.model.dims.theta_s_dim))
-            theta_r_index = tuple(range(self.model.dims.theta_r_dim))
-            if not config.no_compact:
-                state_index = tuple(graph.s_min_indices) or state_index
-                theta_s_index = tuple(graph.theta_s_min_indices)
-                theta_r_index = tuple(graph.theta_r_min_indices)
-        inferred_norm = None
-        if config.method == "fans" and config.standardize_theta:
-            inferred_norm = Standardizer.fit(np.concatenate(
-                [self.replay.stored("theta_s"), self.replay.stored("theta_r")], axis=1))
-        return PolicyInputs(config.method, state_index, theta_s_index, theta_r_index,
-                            Standardizer.fit(states), Standardizer.fit(truths),
-                            config.input_clip, inferred_norm)
+        self.agent.start_policy(np.stack(states), np.stack(truths), self.replay)
 
     def _stored(self, percept: Percept, info: dict, change: bool) -> dict[str, Any]:
         latent = percept.state if self.spec.pixels else None
@@ -247,56 +181,26 @@ class Trainer:
 
     # --- policy learning ---------------------------------------------------------------------
 
-    def _act(self, percept: Percept, theta_true: np.ndarray, deterministic: bool) -> np.ndarray:
-        assert self.inputs is not None and self.sac is not None
-        inputs = self.inputs(percept.state[None], _row(percept.theta_s), _row(percept.theta_r),
-                             theta_true[None])
-        return self.sac.act(inputs, deterministic=deterministic)[0].cpu().numpy()
-
-    def policy_action(self, percept: Percept, theta_true: np.ndarray) -> np.ndarray:
-        """The deterministic policy's action in [-1, 1], as evaluation takes it (for replays)."""
-        return self._act(percept, theta_true, deterministic=True)
-
-    def _sac_update(self) -> dict[str, float]:
-        assert self.inputs is not None and self.sac is not None
-        held = self.config.critics_on_held_theta
-        batch = self.replay.sample_transitions(self.config.sac_batch, self.rng, held=held)
-        key = "latent_state" if self.spec.pixels else "obs"
-
-        def inputs(prefix: str, theta: str) -> np.ndarray:
-            assert self.inputs is not None
-            return self.inputs(batch[f"{prefix}{key}"], batch.get(f"{prefix}{theta}theta_s"),
-                               batch.get(f"{prefix}{theta}theta_r"),
-                               batch[f"{prefix}theta_true"])
-
-        critic_now, critic_next = (inputs("", "held_"), inputs("next_", "held_")) if held else (
-            None, None)
-        values = self.sac.update(SACBatch(inputs("", ""), batch["action"], batch["reward"],
-                                          inputs("next_", ""), batch["terminated"],
-                                          critic_now, critic_next))
+    def _model_update(self, replay: ReplayBuffer) -> dict[str, float]:
+        config = self.config
+        values = self.agent.update_model(replay, self.rng, config.sequence_length,
+                                         config.model_batch, config.model_burn_in)
         self._check_skipped()
         return values
 
-    def _model_update(self, replay: ReplayBuffer) -> dict[str, float]:
-        """One FN-VAE update on windows of `replay`, each from the θ chain acting carried into it
-        and after `model_burn_in` slots of burn-in (fewer where the replay is short)."""
-        assert self.updater is not None and self.model is not None
-        length = min(self.config.sequence_length, len(replay))
-        burn_in = min(self.config.model_burn_in, len(replay) - length)
-        sample = replay.sample_sequences(self.config.model_batch, length, self.rng, burn_in)
-        values = self.updater.update(to_model_batch(sample, self.device),
-                                     chain_carry(self.model, sample, self.device), burn_in)
+    def _sac_update(self) -> dict[str, float]:
+        values = self.agent.update_policy(self.replay, self.rng)
         self._check_skipped()
         return values
 
     def _check_skipped(self) -> None:
         """Stop with `TrainingDiverged` once the model or SAC skipped too many in a row."""
-        parts: dict[str, ModelUpdater | SAC | None] = {"model": self.updater, "SAC": self.sac}
-        for name, part in parts.items():
-            if part is None or part.skipped_in_row < MAX_SKIPPED_UPDATES:
+        counts = self.agent.skipped_in_row()
+        for name, (in_row, _) in counts.items():
+            if in_row < MAX_SKIPPED_UPDATES:
                 continue
-            self._log({f"{key.lower()}/skipped_updates": float(other.skipped_total)
-                       for key, other in parts.items() if other is not None})
+            self._log({f"{key.lower()}/skipped_updates": float(total)
+                       for key, (_, total) in counts.items()})
             kept = checkpoint_paths(self.run_dir)
             where = (f"the last good checkpoint {kept[0]} is kept" if kept
                      else "no checkpoint had been written yet")
@@ -308,9 +212,8 @@ class Trainer:
     def learn(self, stop: StopRequest, stop_after: int | None) -> None:
         """Alg. A2 lines 8-27, until `total_steps` policy steps (or a stop)."""
         config, spec = self.config, self.spec
-        assert self.sac is not None
         obs, info = self._reset_env()
-        percept = self.perception.observe(obs, np.zeros(spec.action_dim), 0.0, True, True)
+        percept = self.agent.observe(obs, np.zeros(spec.action_dim), 0.0, True, True)
         first, episode_return, episode_success, length = True, 0.0, False, 0
         change = True
         if self.logger is not None:
@@ -320,7 +223,7 @@ class Trainer:
             if self.policy_steps < config.start_steps:
                 action = self.rng.uniform(-1.0, 1.0, spec.action_dim).astype(np.float32)
             else:
-                action = self._act(percept, theta_true, deterministic=False)
+                action = self.agent.act(percept, theta_true, deterministic=False)
             next_obs, reward, terminated, truncated, next_info = self.env.step(
                 to_env_action(action, self.env.action_space))
             reward = float(reward)
@@ -334,11 +237,11 @@ class Trainer:
             length += 1
             done = terminated or truncated
             next_change = change_point(spec, False, int(next_info["global_step"]))
-            next_percept = self.perception.observe(next_obs, action, reward, False, next_change)
+            next_percept = self.agent.observe(next_obs, action, reward, False, next_change)
             if done:
                 self.replay.add_final(next_obs, **self._stored(next_percept, next_info,
                                                                next_change))
-            if self.uses_model and self.policy_steps % config.model_every == 0:
+            if self.model is not None and self.policy_steps % config.model_every == 0:
                 self.latest.update(self._model_update(self.replay))
             self.latest.update(self._sac_update())
             if self.policy_steps % config.rerun_every == 0:
@@ -352,12 +255,12 @@ class Trainer:
             first = False
             if done:
                 every = config.refresh_theta_every
-                if self.uses_model and every and (
+                if self.model is not None and every and (
                         (self.policy_steps - length) // every < self.policy_steps // every):
-                    self.refresh_replay_theta()
+                    self.agent.relabel(self.replay)
                 self._end_episode(episode_return, episode_success, length, next_info)
-                if self.updater is not None and config.model_lr_decay < 1:
-                    self.updater.scale_learning_rates(
+                if self.agent.updater is not None and config.model_lr_decay < 1:
+                    self.agent.updater.scale_learning_rates(
                         config.model_lr_decay ** (self.episodes - config.init_episodes))
                 episode_return, episode_success, length = 0.0, False, 0
                 if self.policy_steps >= self.next_eval:
@@ -373,8 +276,7 @@ class Trainer:
                     break
                 obs, info = self._reset_env()
                 first, change = True, True
-                percept = self.perception.observe(obs, np.zeros(spec.action_dim), 0.0, True,
-                                                  True)
+                percept = self.agent.observe(obs, np.zeros(spec.action_dim), 0.0, True, True)
             if stop:
                 self.save(mid_episode=not done)
                 assert stop.signal is not None
@@ -382,13 +284,6 @@ class Trainer:
                 raise RunInterrupted(
                     f"{name}: checkpoint written at step {self.step}; continue with "
                     f"--resume {self.run_dir}", EXIT_CODES[stop.signal])
-
-    def refresh_replay_theta(self) -> None:
-        """`refresh_theta_every`: the θ^s, θ^r (and pixel latent states) of every kept replay
-        slot re-inferred by the current FN-VAE, oldest episode first, with a θ chain of its own,
-        as `_fill_replay` infers the initial ones (`relabel_replay`)."""
-        assert self.model is not None
-        relabel_replay(self.model, self.replay, self.device)
 
     def _end_episode(self, episode_return: float, success: bool, length: int,
                      info: dict) -> None:
@@ -417,7 +312,7 @@ class Trainer:
             video = self.run_dir / "videos" / f"eval_step_{self.step:09d}.mp4"
             video.parent.mkdir(exist_ok=True)
         metrics = evaluate(self.eval_env, self.env, self.spec, self.eval_perception,
-                           lambda percept, theta: self._act(percept, theta, True),
+                           lambda percept, theta: self.agent.act(percept, theta, True),
                            config.eval_episodes, video)
         self.last_eval, self.last_eval_step = metrics, self.policy_steps
         self._log(metrics)
@@ -439,16 +334,14 @@ class Trainer:
         log_step_views(self.logger.recorder, self.model, self.spec, obs, action, percept, info)
 
     def payload(self, mid_episode: bool, finished: bool = False) -> dict[str, Any]:
-        assert self.sac is not None and self.inputs is not None
         recorder = self.logger.recorder if self.logger is not None else None
         return {
             "config": self.config.to_json(),
             "step": self.step, "policy_steps": self.policy_steps, "episodes": self.episodes,
             "next_checkpoint": self.next_checkpoint,
             "next_eval": self.next_eval, "mid_episode": mid_episode, "finished": finished,
-            "model": self.updater.state_dict() if self.updater is not None else None,
-            "sac": self.sac.state_dict(), "inputs": self.inputs.state_dict(),
-            "replay": self.replay.state_dict(), "perception": self.perception.state_dict(),
+            **self.agent.state_dict(),
+            "replay": self.replay.state_dict(),
             "env": process_state(self.env),
             "rng": rng_state(self.rng), "torch_rng": torch.get_rng_state(),
             "latest": dict(self.latest), "last_eval": dict(self.last_eval),
@@ -466,15 +359,8 @@ class Trainer:
         for name in ("step", "policy_steps", "episodes", "next_checkpoint",
                      "next_eval"):
             setattr(self, name, int(state[name]))
-        if self.updater is not None and self.model is not None:
-            self.updater.load_state_dict(state["model"])
-            self.model.freeze_graph()
-        self.inputs = PolicyInputs.from_state(state["inputs"], self.config.input_clip)
-        self.sac = SAC(self.inputs.input_dim, self.spec.action_dim, self._sac_config(),
-                       self.device)
-        self.sac.load_state_dict(state["sac"])
+        self.agent.load_state_dict(state)
         self.replay.load_state_dict(state["replay"])
-        self.perception.load_state_dict(state["perception"])
         if state["env"] is not None:
             load_process_state(self.env, state["env"])
         self.rng = restore_rng(state["rng"])
@@ -490,8 +376,22 @@ class Trainer:
         self.eval_env.close()
 
 
-def _row(values: np.ndarray | None) -> np.ndarray | None:
-    return None if values is None else values[None]
+def restore_trainer(run_dir: Path, device: str = "auto") -> tuple[Trainer, Path]:
+    """A `Trainer` restored from the newest readable checkpoint of `run_dir`, and that checkpoint.
+
+    The trainer's evaluation env and perception stay fresh. The caller closes the trainer.
+    Raises as `load` does.
+    """
+    config = load_config(run_dir)
+    state, checkpoint = load_latest(run_dir)
+    set_threads(config)
+    trainer = Trainer(config, run_dir, resolve_device(device))
+    try:
+        trainer.restore(state)
+    except (RuntimeError, KeyError) as error:
+        trainer.close()
+        raise misfit_error(run_dir, checkpoint, error) from error
+    return trainer, checkpoint
 
 
 def run(config: TrainConfig, *, stop_after: int | None = None,

@@ -10,9 +10,12 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Literal
+
+from pixel_fans.agent import AgentConfig, SACConfig
+from pixel_fans.model import FNVAEConfig
 
 Method = Literal["fans", "sac", "oracle"]
 Device = Literal["auto", "cpu", "cuda"]
@@ -164,11 +167,6 @@ class TrainConfig:
     save_video: bool = False
     """Also save each evaluation's first episode as an MP4 in RUN_DIR/videos."""
 
-    @property
-    def critics_on_held_theta(self) -> bool:
-        """Whether SAC's critics read the segment-held θ (`critic_theta="held"`, FANS-RL only)."""
-        return self.method == "fans" and self.critic_theta == "held"
-
     def to_json(self) -> str:
         return json.dumps(dataclasses.asdict(self), indent=2, sort_keys=True)
 
@@ -213,3 +211,31 @@ def preset_defaults(preset: str) -> dict[str, Any]:
 def save_config(config: TrainConfig, run_dir: Path) -> None:
     """Write the resolved config (the run's single source of truth) into the run directory."""
     (run_dir / "config.json").write_text(config.to_json() + "\n")
+
+
+def model_config(config: TrainConfig) -> FNVAEConfig:
+    """The FN-VAE config of a run: D.4's sizes (tiny ones for `debug`) with the ablations."""
+    base = FNVAEConfig.tiny() if config.preset == "debug" else FNVAEConfig()
+    return replace(
+        base,
+        latent_dim=config.latent_dim,
+        theta_s_dim=config.theta_s_dim,
+        theta_r_dim=config.theta_r_dim,
+        mixed_theta_encoder=config.mixed_theta,
+        learn_masks=not config.no_masks,
+        k_sparse=0.0 if config.no_sparsity else config.sparsity_weight,
+        k_smooth=0.0 if config.no_smoothness else base.k_smooth,
+        smoothness=config.smoothness,
+        mask_warmup_steps=config.mask_warmup_updates,
+        mask_gradient=config.mask_gradient,
+        mask_anneal_steps=max(config.init_updates - config.mask_warmup_updates, 1),
+    )
+
+
+def agent_config(config: TrainConfig) -> AgentConfig:
+    """The agent of a run: its method, its FN-VAE (`model_config`) and SAC's settings."""
+    return AgentConfig(
+        method=config.method, model=model_config(config),
+        sac=SACConfig(batch_size=config.sac_batch, critic_grad_clip=config.critic_grad_clip),
+        compact=not config.no_compact, input_clip=config.input_clip,
+        standardize_theta=config.standardize_theta, critic_theta=config.critic_theta)

@@ -20,10 +20,10 @@ from typing import cast
 import gymnasium as gym
 import numpy as np
 
-from pixel_fans.acting import Percept, Perception, change_point
+from pixel_fans.agent.perception import Percept, Perception, change_point
 from pixel_fans.envs.process import share_process
 from pixel_fans.envs.spec import EnvSpec
-from pixel_fans.progress import GoalDistances, mean_metrics
+from pixel_fans.run.progress import GoalDistances, mean_metrics
 
 Policy = Callable[[Percept, np.ndarray], np.ndarray]
 """(percept, true θ) → action in [-1, 1]."""
@@ -77,7 +77,7 @@ def evaluate(env: gym.Env, train_env: gym.Env, spec: EnvSpec, perception: Percep
         goal_distances.append(tracker.metrics("eval"))
         tracker.reset()
     if video_path is not None and frames:
-        from pixel_fans.viz.video import save_video
+        from pixel_fans.run.video import save_video
 
         save_video(cast(list[np.ndarray], frames), video_path)  # rgb_array frames
     metrics = {"eval/return": float(np.mean(returns)), "eval/return_std": float(np.std(returns))}

@@ -17,14 +17,23 @@ from collections.abc import Collection, Mapping
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import torch
 
-from pixel_fans.checkpoint import checkpoint_paths
-from pixel_fans.config import TrainConfig
 from pixel_fans.encoders.cnn import MIN_IMAGE_SIZE, conv_geometry
-from pixel_fans.envs.registry import GYM_PREFIX, UnknownTask, get_task
+from pixel_fans.envs import make_env
+from pixel_fans.envs.registry import (
+    GYM_PREFIX,
+    MissingSuite,
+    UnknownTask,
+    get_task,
+    parse_task_options,
+)
 from pixel_fans.envs.rendering import RenderingUnavailable, probe_offscreen
 from pixel_fans.envs.spec import EnvSpec
+from pixel_fans.run.checkpoint import checkpoint_paths
+from pixel_fans.run.config import TrainConfig
+from pixel_fans.seeding import derive_seed
 
 
 class UsageError(ValueError):
@@ -49,6 +58,19 @@ def resolve_pixels(config: TrainConfig) -> bool:
     except UnknownTask as error:
         raise UsageError(str(error)) from error
     return entry.pixels_default if config.pixels is None else config.pixels
+
+
+def make_run_env(config: TrainConfig, role: str) -> tuple[gym.Env, EnvSpec]:
+    """The run's env for `role` (`env` for training, `eval` for evaluation: each its own seed
+    from the run's), with the task options and observation settings of `config`; a
+    `UsageError` for an unknown task, a missing suite or a bad option."""
+    options: dict[str, Any] = dict(pixels=resolve_pixels(config), image_size=config.image_size,
+                                   frame_stack=config.frame_stack, camera=config.camera)
+    try:
+        options.update(parse_task_options(config.task, config.task_options))
+        return make_env(config.task, seed=derive_seed(config.seed, role), **options)
+    except (MissingSuite, ValueError) as error:  # unknown task, gym id problems, bad sizes
+        raise UsageError(str(error)) from error
 
 
 def check_values(config: TrainConfig, pixels: bool) -> None:

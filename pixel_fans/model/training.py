@@ -1,54 +1,27 @@
-"""Building the FN-VAE for a run, updating it (Alg. A1) with non-finite updates skipped, and
-labelling a replay with what it infers.
+"""Updating the FN-VAE (Alg. A1) with non-finite updates skipped, on replay windows that start as
+acting's steps did.
 
-Train as you act: acting filters one θ chain through the whole run (`acting.Perception`), so past
+Train as you act: acting filters one θ chain through the whole run (`agent.perception`), so past
 the first episode every step's posterior is conditioned on a θ_{m-1}. A training window starts
 from the θ chain that acting carried into it (`chain_carry`, from the θ the replay stores), and,
 with `burn_in`, runs the model without gradient over the slots before it, so that its history
-LSTMs enter the window as acting's did. The replay's θ are what acting inferred; `relabel_replay`
-replaces them with what the current model infers, in one filtering pass in write order.
+LSTMs enter the window as acting's did.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import replace
 
 import numpy as np
 import torch
 
-from pixel_fans.agent import ReplayBuffer
-from pixel_fans.config import TrainConfig
-from pixel_fans.envs.spec import EnvSpec
-from pixel_fans.model import FNVAE, Carry, FNVAEConfig
+from pixel_fans.model.fnvae import FNVAE
+from pixel_fans.model.types import Carry
 
 SEQUENCE_KEYS = ("obs", "action", "reward", "is_first", "change_point", "is_last")
 THETA_CHAIN = ("theta_s", "theta_r", "theta_s_prev", "theta_r_prev", "has_theta", "has_prev")
 """The `Carry` fields of the θ chain."""
-
-
-def model_config(config: TrainConfig) -> FNVAEConfig:
-    """The FN-VAE config of a run: D.4's sizes (tiny ones for `debug`) with the ablations."""
-    base = FNVAEConfig.tiny() if config.preset == "debug" else FNVAEConfig()
-    return replace(
-        base,
-        latent_dim=config.latent_dim,
-        theta_s_dim=config.theta_s_dim,
-        theta_r_dim=config.theta_r_dim,
-        mixed_theta_encoder=config.mixed_theta,
-        learn_masks=not config.no_masks,
-        k_sparse=0.0 if config.no_sparsity else config.sparsity_weight,
-        k_smooth=0.0 if config.no_smoothness else base.k_smooth,
-        smoothness=config.smoothness,
-        mask_warmup_steps=config.mask_warmup_updates,
-        mask_gradient=config.mask_gradient,
-        mask_anneal_steps=max(config.init_updates - config.mask_warmup_updates, 1),
-    )
-
-
-def build_model(config: TrainConfig, spec: EnvSpec, device: torch.device) -> FNVAE:
-    return FNVAE(spec, model_config(config)).to(device)
 
 
 def to_model_batch(sample: Mapping[str, np.ndarray], device: torch.device
@@ -77,37 +50,6 @@ def chain_carry(model: FNVAE, sample: Mapping[str, np.ndarray], device: torch.de
     carry = model.initial_carry(len(sample["chain_has_theta"]), device)
     return carry._replace(**{key: tensor(f"chain_{key}").to(getattr(carry, key).dtype)
                              for key in THETA_CHAIN})
-
-
-@torch.no_grad()
-def relabel_replay(model: FNVAE, replay: ReplayBuffer, device: torch.device,
-                   chunk: int = 512) -> None:
-    """Overwrite the θ^s, θ^r (and pixel latent states) of every kept slot from the oldest kept
-    episode start on with the posterior means `model` infers, filtering the slots in write order
-    as one θ chain, `chunk` slots per pass (the carry joins the passes; the sequence pass equals
-    acting's step-by-step one). Slots before that start keep what they hold."""
-    step = replay.stored("step")
-    starts = np.flatnonzero(step == 0)
-    begin = int(starts[0]) if starts.size else len(replay)
-    keys = ("theta_s", "theta_r", "latent_state") if model.dims.pixels else ("theta_s", "theta_r")
-    values = {key: replay.stored(key) for key in keys}
-    inputs = {key: replay.stored(key) for key in ("action", "reward", "change_point", "is_last")}
-    training = model.training
-    model.eval()
-    carry = model.initial_carry(1, device)
-    for low in range(begin, len(replay), chunk):
-        slots = np.arange(low, min(low + chunk, len(replay)))
-        sample = {key: value[slots][None] for key, value in inputs.items()}
-        sample["obs"] = replay.observation(slots)[None]
-        sample["is_first"] = step[slots][None] == 0
-        out, carry = model.observe(to_model_batch(sample, device), carry)
-        values["theta_s"][slots] = out.factors.theta_s_mean[0].cpu().numpy()
-        values["theta_r"][slots] = out.factors.theta_r_mean[0].cpu().numpy()
-        if model.dims.pixels:
-            values["latent_state"][slots] = out.states.mean[0].cpu().numpy()
-    model.train(training)
-    for key, array in values.items():
-        replay.overwrite(key, array)
 
 
 def burn_in_carry(model: FNVAE, batch: Mapping[str, torch.Tensor], chain: Carry | None,

@@ -1,0 +1,207 @@
+"""The agent: FANS-RL, with SAC and the Oracle as configurations of it (`AgentConfig.method`).
+
+It owns every learned part of a run and nothing of the env or the loop: the FN-VAE (FANS-RL, and
+every method on pixels, where the baselines read the same latent state), its optimiser, the
+perception that filters the env's observations through it, the policy inputs and SAC. The run
+layer drives it (`run/loop.py`): `observe` each new observation, `act` on what it returned,
+`update_model` and `update_policy` from a replay, and `state_dict` / `load_state_dict` for
+checkpoints. Tools that only act load it with `pixel_fans.run.restore.load`.
+
+The policy exists once `start_policy` has fitted the input standardisation on the model
+initialisation's episodes (`agent/inputs.py`); before that `act` refuses.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+
+from pixel_fans.agent.inputs import PolicyInputs, Standardizer
+from pixel_fans.agent.perception import Percept, Perception
+from pixel_fans.agent.relabel import relabel_replay
+from pixel_fans.agent.replay import ReplayBuffer
+from pixel_fans.agent.sac import SAC, SACBatch, SACConfig
+from pixel_fans.envs.spec import EnvSpec
+from pixel_fans.model import FNVAE, FNVAEConfig
+from pixel_fans.model.training import ModelUpdater, chain_carry, to_model_batch
+from pixel_fans.seeding import derive_seed
+
+AGENT_PARTS = ("model", "sac", "inputs", "perception")
+"""The keys of `Agent.state_dict()` (top-level keys of a checkpoint since format 2)."""
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """What the agent is: its method and the settings of its parts."""
+
+    method: str
+    """fans (FANS-RL), sac (no θ, the same observation) or oracle (SAC given the true θ)."""
+    model: FNVAEConfig
+    """The FN-VAE's sizes, loss weights and mask settings (used where the agent has a model)."""
+    sac: SACConfig
+    """SAC's hyper-parameters."""
+    compact: bool = True
+    """FANS-RL's policy sees s^min and θ^min (False: all of s and θ, the no-compact ablation)."""
+    input_clip: float = 10.0
+    """Standardised policy inputs are clipped to ± this (0: off; `agent/inputs.py`)."""
+    standardize_theta: bool = False
+    """Standardise FANS-RL's inferred θ for the policy as the states are."""
+    critic_theta: str = "acting"
+    """acting or held: the inferred θ FANS-RL's critics train on (docs/paper_map.md, 19)."""
+
+    def uses_model(self, spec: EnvSpec) -> bool:
+        """FANS-RL always has an FN-VAE; the baselines only on pixels, for the latent state."""
+        return self.method == "fans" or spec.pixels
+
+    @property
+    def critics_on_held_theta(self) -> bool:
+        return self.method == "fans" and self.critic_theta == "held"
+
+
+class PolicyNotStarted(RuntimeError):
+    """`act` or `update_policy` before `start_policy` (or `load_state_dict`)."""
+
+
+class Agent:
+    """One method's learned parts for one env spec (see the module docstring)."""
+
+    def __init__(self, spec: EnvSpec, config: AgentConfig, device: torch.device,
+                 seed: int) -> None:
+        self.spec, self.config, self.device, self.seed = spec, config, device, seed
+        self.model = (FNVAE(spec, config.model).to(device) if config.uses_model(spec)
+                      else None)
+        self.updater = ModelUpdater(self.model) if self.model is not None else None
+        self.perception = self.new_perception()
+        self.inputs: PolicyInputs | None = None
+        self.sac: SAC | None = None
+
+    # --- perception and acting -------------------------------------------------------------
+
+    def new_perception(self) -> Perception:
+        """A fresh filter over one env's observations (evaluation envs get their own)."""
+        return Perception(self.model, self.spec, self.device)
+
+    def observe(self, obs: np.ndarray, prev_action: np.ndarray, prev_reward: float,
+                is_first: bool, change: bool) -> Percept:
+        """The training env's newest observation through the agent's own perception."""
+        return self.perception.observe(obs, prev_action, prev_reward, is_first, change)
+
+    def act(self, percept: Percept, theta_true: np.ndarray, deterministic: bool) -> np.ndarray:
+        """An action in [-1, 1]^m for one percept (`theta_true` reaches only the Oracle)."""
+        inputs, sac = self._policy()
+        row = inputs(percept.state[None], _row(percept.theta_s), _row(percept.theta_r),
+                     theta_true[None])
+        return sac.act(row, deterministic=deterministic)[0].cpu().numpy()
+
+    def replay_buffer(self, capacity: int) -> ReplayBuffer:
+        """A replay for this agent: with a model it also stores the θ (and pixel latent
+        states) acted on."""
+        dims = self.model.dims if self.model is not None else None
+        return ReplayBuffer.for_spec(
+            self.spec, capacity=capacity,
+            theta_s_dim=dims.theta_s_dim if dims else None,
+            theta_r_dim=dims.theta_r_dim if dims else None,
+            latent_dim=dims.state_dim if dims and self.spec.pixels else None)
+
+    # --- learning ------------------------------------------------------------------------
+
+    def start_policy(self, states: np.ndarray, truths: np.ndarray,
+                     replay: ReplayBuffer) -> None:
+        """Fit the policy inputs on the initialisation episodes' states `(N, ·)` and true θ
+        `(N, ·)` (and, with `standardize_theta`, the θ `replay` holds for them) and build SAC."""
+        config, d = self.config, states.shape[1]
+        state_index: tuple[int, ...] = tuple(range(d))
+        theta_s_index: tuple[int, ...] = ()
+        theta_r_index: tuple[int, ...] = ()
+        inferred_norm = None
+        if config.method == "fans":
+            assert self.model is not None
+            graph = self.model.graph()
+            theta_s_index = tuple(range(self.model.dims.theta_s_dim))
+            theta_r_index = tuple(range(self.model.dims.theta_r_dim))
+            if config.compact:
+                state_index = tuple(graph.s_min_indices) or state_index
+                theta_s_index = tuple(graph.theta_s_min_indices)
+                theta_r_index = tuple(graph.theta_r_min_indices)
+            if config.standardize_theta:
+                inferred_norm = Standardizer.fit(np.concatenate(
+                    [replay.stored("theta_s"), replay.stored("theta_r")], axis=1))
+        self.inputs = PolicyInputs(config.method, state_index, theta_s_index, theta_r_index,
+                                   Standardizer.fit(states), Standardizer.fit(truths),
+                                   config.input_clip, inferred_norm)
+        self.sac = SAC(self.inputs.input_dim, self.spec.action_dim, config.sac, self.device,
+                       seed=derive_seed(self.seed, "sac"))
+
+    def update_model(self, replay: ReplayBuffer, rng: np.random.Generator,
+                     sequence_length: int, batch_size: int, burn_in: int) -> dict[str, float]:
+        """One FN-VAE update on `batch_size` windows of `replay`, each from the θ chain acting
+        carried into it and after `burn_in` slots of burn-in (fewer where the replay is
+        short)."""
+        assert self.updater is not None and self.model is not None, "this agent has no model"
+        length = min(sequence_length, len(replay))
+        burn_in = min(burn_in, len(replay) - length)
+        sample = replay.sample_sequences(batch_size, length, rng, burn_in)
+        return self.updater.update(to_model_batch(sample, self.device),
+                                   chain_carry(self.model, sample, self.device), burn_in)
+
+    def update_policy(self, replay: ReplayBuffer, rng: np.random.Generator) -> dict[str, float]:
+        """One SAC update on a batch of `replay`'s transitions."""
+        inputs, sac = self._policy()
+        held = self.config.critics_on_held_theta
+        batch = replay.sample_transitions(self.config.sac.batch_size, rng, held=held)
+        key = "latent_state" if self.spec.pixels else "obs"
+
+        def built(prefix: str, theta: str) -> np.ndarray:
+            return inputs(batch[f"{prefix}{key}"], batch.get(f"{prefix}{theta}theta_s"),
+                          batch.get(f"{prefix}{theta}theta_r"), batch[f"{prefix}theta_true"])
+
+        critic_now, critic_next = (built("", "held_"), built("next_", "held_")) if held else (
+            None, None)
+        return sac.update(SACBatch(built("", ""), batch["action"], batch["reward"],
+                                   built("next_", ""), batch["terminated"], critic_now,
+                                   critic_next))
+
+    def relabel(self, replay: ReplayBuffer) -> None:
+        """Re-infer the θ (and pixel latent states) of every kept slot of `replay` with the
+        current model (`agent/relabel.py`)."""
+        assert self.model is not None, "this agent has no model"
+        relabel_replay(self.model, replay, self.device)
+
+    def skipped_in_row(self) -> dict[str, tuple[int, int]]:
+        """`{part: (non-finite updates skipped in a row, in all)}` for the model and SAC."""
+        parts: dict[str, ModelUpdater | SAC | None] = {"model": self.updater, "SAC": self.sac}
+        return {name: (part.skipped_in_row, part.skipped_total)
+                for name, part in parts.items() if part is not None}
+
+    # --- checkpoints -----------------------------------------------------------------------
+
+    def state_dict(self) -> dict[str, Any]:
+        """Every learned part (`AGENT_PARTS`), the perception's carry included."""
+        inputs, sac = self._policy()
+        return {"model": self.updater.state_dict() if self.updater is not None else None,
+                "sac": sac.state_dict(), "inputs": inputs.state_dict(),
+                "perception": self.perception.state_dict()}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Restore `state_dict()`'s parts; the graph is fixed, as after initialisation."""
+        if self.updater is not None and self.model is not None:
+            self.updater.load_state_dict(state["model"])
+            self.model.freeze_graph()
+        self.inputs = PolicyInputs.from_state(state["inputs"], self.config.input_clip)
+        self.sac = SAC(self.inputs.input_dim, self.spec.action_dim, self.config.sac, self.device)
+        self.sac.load_state_dict(state["sac"])
+        self.perception.load_state_dict(state["perception"])
+
+    def _policy(self) -> tuple[PolicyInputs, SAC]:
+        if self.inputs is None or self.sac is None:
+            raise PolicyNotStarted("the policy does not exist before start_policy() or "
+                                   "load_state_dict()")
+        return self.inputs, self.sac
+
+
+def _row(values: np.ndarray | None) -> np.ndarray | None:
+    return None if values is None else values[None]
