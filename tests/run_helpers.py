@@ -4,7 +4,7 @@ import json
 from pathlib import Path
 
 from pixel_fans.run.config import TrainConfig, preset_defaults
-from pixel_fans.run.loop import run
+from pixel_fans.train import run
 
 
 def debug_run(folder: Path, method: str) -> Path:

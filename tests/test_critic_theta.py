@@ -13,9 +13,10 @@ from run_helpers import debug_config, metrics
 from pixel_fans.agent import SAC, ReplayBuffer, SACBatch, SACConfig
 from pixel_fans.bench.theta_use import theta_use
 from pixel_fans.envs import make_env
+from pixel_fans.run.cli import parse_config
 from pixel_fans.run.config import TrainConfig, preset_defaults
-from pixel_fans.run.loop import restore_trainer, run
-from pixel_fans.train import parse_config
+from pixel_fans.run.loop import restore_trainer
+from pixel_fans.train import run
 
 SYMBOLIC = "half_cheetah_wind_aep"
 CHANGE_AT = 20  # the within-episode change point of every episode

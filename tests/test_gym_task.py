@@ -12,7 +12,8 @@ from run_helpers import debug_config, metrics
 from pixel_fans.envs import make_env
 from pixel_fans.envs.base import EpisodeEnded
 from pixel_fans.examples.drifting_goal import DriftingGoal
-from pixel_fans.run.loop import restore_trainer, run
+from pixel_fans.run.loop import restore_trainer
+from pixel_fans.train import run
 
 TASK = "gym:CountingDriftingGoal-v0"
 

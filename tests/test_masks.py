@@ -8,6 +8,7 @@ from fnvae_helpers import make_batch, make_model
 
 from pixel_fans.model import FNVAE
 from pixel_fans.model.masks import gumbel_sigmoid, linear_temperature
+from pixel_fans.model.objective import fnvae_loss
 
 BLOCKED = -10.0
 
@@ -161,7 +162,7 @@ def test_warmup_fits_the_networks_before_the_graph_is_learned() -> None:
     batch = make_batch(False)
     assert model.masks.warming_up.item()  # before any anneal call, too
     assert model.anneal(4) == pytest.approx(1.0)
-    out = model.loss(batch)
+    out = fnvae_loss(model, batch)
     assert out.terms["sparse"].item() == 0.0
     out.total.backward()
     assert all(p.grad is None for p in model.masks.parameters())
@@ -170,7 +171,7 @@ def test_warmup_fits_the_networks_before_the_graph_is_learned() -> None:
 
     assert model.anneal(5) == pytest.approx(1.0)  # the temperature anneal starts after it
     assert not model.masks.warming_up.item()
-    out = model.loss(batch)
+    out = fnvae_loss(model, batch)
     assert out.terms["sparse"].item() > 0.0
     out.total.backward()
     assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in model.masks.parameters())
@@ -183,11 +184,11 @@ def test_parent_means_move_while_the_graph_is_learned_and_stop_once_frozen() -> 
     inputs = model.dynamics.gaussian.net.inputs
     model.anneal(0)
     before = inputs.mean.clone()
-    model.loss(batch)  # during the warm-up
+    fnvae_loss(model, batch)  # during the warm-up
     moved = inputs.mean.clone()
     assert not torch.equal(before, moved)
     model.freeze_graph()
-    model.loss(batch)
+    fnvae_loss(model, batch)
     assert torch.equal(inputs.mean, moved)
 
 
@@ -245,7 +246,7 @@ def test_contrast_mode_draws_hard_masks_without_gradient_and_learns_through_the_
     sample = model.masks.sample((2, 3))
     assert all(not m.requires_grad for m in sample.values())
     assert set(sample["s_to_s"].unique().tolist()) <= {0.0, 1.0}
-    out = model.loss(make_batch(pixels))
+    out = fnvae_loss(model, make_batch(pixels))
     assert out.terms["mask_contrast"].item() == 0.0
     out.total.backward()
     for key, logits in model.masks.logits.items():
@@ -254,4 +255,4 @@ def test_contrast_mode_draws_hard_masks_without_gradient_and_learns_through_the_
     if pixels:
         assert model.masks.logits["s_to_o"].grad.abs().sum() > 0
     model.eval()  # evaluation reads binary masks and adds no contrast term
-    assert "mask_contrast" not in model.loss(make_batch(pixels)).terms
+    assert "mask_contrast" not in fnvae_loss(model, make_batch(pixels)).terms

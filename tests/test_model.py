@@ -10,6 +10,7 @@ from fnvae_helpers import make_batch, make_model, make_spec
 
 from pixel_fans.model import FNVAE, FNVAEConfig
 from pixel_fans.model.losses import smoothness
+from pixel_fans.model.objective import fnvae_loss
 
 # Each term must reach these parameter prefixes (its own networks and masks).
 OWNERS = {
@@ -52,11 +53,11 @@ def _grad_norms(model: FNVAE, prefix: str) -> float:
 def test_every_term_is_finite_and_reaches_its_own_parameters(pixels: bool) -> None:
     model = make_model(pixels)
     batch = make_batch(pixels)
-    names = set(model.loss(batch).terms)
+    names = set(fnvae_loss(model, batch).terms)
     assert names == (PIXEL_TERMS if pixels else SYMBOLIC_TERMS)
     for name in names:
         model.zero_grad(set_to_none=True)
-        term = model.loss(batch).terms[name]
+        term = fnvae_loss(model, batch).terms[name]
         assert torch.isfinite(term), f"{name} = {term}"
         term.backward()
         for prefix in OWNERS[name]:
@@ -69,7 +70,7 @@ def test_every_term_is_finite_and_reaches_its_own_parameters(pixels: bool) -> No
 @pytest.mark.parametrize("pixels", [False, True])
 def test_total_is_the_d4_weighted_sum(pixels: bool) -> None:
     model = make_model(pixels)
-    out = model.loss(make_batch(pixels))
+    out = fnvae_loss(model, make_batch(pixels))
     t = out.terms
     obs = ("rec_obs", "pred_obs") if pixels else ("rec_dyn", "pred_dyn")
     kl = t["kl_theta_s"] + t["kl_theta_r"] + (t["kl_s"] if pixels else 0.0)
@@ -83,7 +84,8 @@ def test_sparsity_is_the_weighted_l1_of_the_edge_probabilities() -> None:
     d, m, p, q = 6, 2, 4, 4  # the tiny config's latent and θ sizes
     entries = d * d + d * m + d * p + d + m + p * p + q * q + d
     expected = 0.1 * entries / (1 + math.exp(-3.0))
-    assert model.loss(make_batch(True)).terms["sparse"].item() == pytest.approx(expected, rel=1e-5)
+    sparse = fnvae_loss(model, make_batch(True)).terms["sparse"].item()
+    assert sparse == pytest.approx(expected, rel=1e-5)
 
 
 def test_pixel_and_symbolic_modes_use_the_same_classes() -> None:
@@ -134,7 +136,7 @@ def test_padded_slots_change_no_loss_term(pixels: bool) -> None:
         model = make_model(pixels).train()
         model.fit_normalization(run)
         torch.manual_seed(1)  # the same posterior and mask draws
-        terms.append({k: v.item() for k, v in model.loss(run).terms.items()})
+        terms.append({k: v.item() for k, v in fnvae_loss(model, run).terms.items()})
         terms[-1]["reward_loc"] = model.reward_loc.item()
         terms[-1]["reward_scale"] = model.reward_scale.item()
     assert terms[0] == pytest.approx(terms[1], rel=1e-6)
@@ -182,12 +184,12 @@ def test_episode_start_resets_the_history_but_keeps_the_theta_chain() -> None:
 
 def test_discrete_theta_is_held_between_change_points_and_continuous_moves_each_step() -> None:
     model = make_model(False).train()
-    out = model.loss(make_batch(False, steps=6)).output.factors
+    out = fnvae_loss(model, make_batch(False, steps=6)).output.factors
     theta = out.theta_s[:, :, 0]
     assert torch.equal(theta[:, 0], theta[:, 2]) and torch.equal(theta[:, 3], theta[:, 5])
     assert not torch.equal(theta[:, 2], theta[:, 3])
     assert out.kl_rows[:, [2, 5]].all() and not out.kl_rows[:, [0, 1, 3, 4]].any()
-    cont = model.loss(make_batch(False, steps=6, continuous=True)).output.factors
+    cont = fnvae_loss(model, make_batch(False, steps=6, continuous=True)).output.factors
     assert cont.kl_rows.all()
     assert torch.equal(cont.theta_s, cont.tracks["s"].sample)
 
@@ -195,7 +197,7 @@ def test_discrete_theta_is_held_between_change_points_and_continuous_moves_each_
 def test_mixed_encoder_is_one_inference_network() -> None:
     model = make_model(True, mixed_theta_encoder=True)
     assert list(model.change_factors.inference) == ["sr"]
-    out = model.loss(make_batch(True))
+    out = fnvae_loss(model, make_batch(True))
     assert torch.isfinite(out.total) and set(out.terms) == PIXEL_TERMS
     assert out.output.factors.theta_s.shape[-1] == 4 and out.output.factors.theta_r.shape[-1] == 4
 
@@ -207,20 +209,20 @@ def test_smoothness_variants(kind: str) -> None:
     expected = {"plain": 1.5, "ma": 1.75, "ema": 1.75}[kind]
     assert smoothness(theta, kind, window=2, beta=0.5).item() == pytest.approx(expected)
     model = make_model(False, smoothness=kind)
-    assert torch.isfinite(model.loss(make_batch(False)).terms["smooth"])
+    assert torch.isfinite(fnvae_loss(model, make_batch(False)).terms["smooth"])
 
 
 def test_bad_batches_say_what_to_fix() -> None:
     model = make_model(True)
     batch = make_batch(True)
     with pytest.raises(ValueError, match="lacks"):
-        model.loss({k: v for k, v in batch.items() if k != "change_point"})
+        fnvae_loss(model, {k: v for k, v in batch.items() if k != "change_point"})
     with pytest.raises(ValueError, match="expected"):
-        model.loss({**batch, "action": batch["action"][..., :1]})
+        fnvae_loss(model, {**batch, "action": batch["action"][..., :1]})
     with pytest.raises(ValueError, match="uint8"):
-        model.loss({**batch, "obs": batch["obs"].float()})
+        fnvae_loss(model, {**batch, "obs": batch["obs"].float()})
     with pytest.raises(ValueError, match="bool"):
-        model.loss({**batch, "is_first": batch["is_first"].int()})
+        fnvae_loss(model, {**batch, "is_first": batch["is_first"].int()})
 
 
 def test_config_defaults_are_the_appendix_values() -> None:

@@ -15,6 +15,7 @@ import torch
 
 from pixel_fans.envs.spec import EnvSpec
 from pixel_fans.model import FNVAE, FNVAEConfig
+from pixel_fans.model.objective import fnvae_loss
 
 D, M, H, EPISODES, PER_SEQ = 4, 2, 20, 240, 2
 A = np.array([[0.9, 0, 0, 0], [0.3, 0.8, 0, 0], [0, 0, 0.9, 0], [0, 0, 0.4, 0.7]])
@@ -69,7 +70,7 @@ def test_linear_gaussian_process_theta_tracks_and_masks_move_to_the_truth() -> N
     start = model.graph()
     for update in range(1000):
         model.anneal(update)
-        loss = model.loss(_sequences(data, rng.integers(0, len(everything), 32))).total
+        loss = fnvae_loss(model, _sequences(data, rng.integers(0, len(everything), 32))).total
         optimizer.zero_grad()
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip_norm)

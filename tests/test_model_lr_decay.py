@@ -6,8 +6,9 @@ import pytest
 from run_helpers import debug_config, metrics
 
 from pixel_fans.run.config import TrainConfig, preset_defaults
-from pixel_fans.run.loop import restore_trainer, run
+from pixel_fans.run.loop import restore_trainer
 from pixel_fans.run.setup import UsageError, check_values
+from pixel_fans.train import run
 
 SYMBOLIC = dict(task="half_cheetah_wind_aep", pixels=False)
 

@@ -8,8 +8,9 @@ import torch
 from run_helpers import debug_config, metrics
 
 from pixel_fans.run.config import TrainConfig, preset_defaults
-from pixel_fans.run.loop import Trainer, run
+from pixel_fans.run.loop import Trainer
 from pixel_fans.seeding import seed_everything
+from pixel_fans.train import run
 
 SYMBOLIC = "half_cheetah_wind_aep"
 

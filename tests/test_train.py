@@ -10,10 +10,11 @@ import torch
 from run_helpers import debug_config, metrics
 
 from pixel_fans.agent.inputs import PolicyInputs
+from pixel_fans.run.cli import parse_config
 from pixel_fans.run.config import TrainConfig, model_config, preset_defaults
-from pixel_fans.run.loop import Trainer, restore_trainer, run
+from pixel_fans.run.loop import Trainer, restore_trainer
 from pixel_fans.seeding import seed_everything
-from pixel_fans.train import main, parse_config
+from pixel_fans.train import main, run
 
 SYMBOLIC = "half_cheetah_wind_aep"
 

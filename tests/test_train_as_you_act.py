@@ -15,9 +15,9 @@ from pixel_fans.envs import make_env
 from pixel_fans.model import FNVAE
 from pixel_fans.model.training import burn_in_carry, chain_carry, to_model_batch
 from pixel_fans.run.config import TrainConfig, model_config, preset_defaults
-from pixel_fans.run.loop import Trainer, run
+from pixel_fans.run.loop import Trainer
 from pixel_fans.seeding import seed_everything
-from pixel_fans.train import main
+from pixel_fans.train import main, run
 
 CPU = torch.device("cpu")
 CHEETAHS = ("half_cheetah_wind_aep", "half_cheetah_speed_aep", "half_cheetah_wind_speed_aep")

@@ -24,7 +24,7 @@ from pixel_fans.envs.registry import get_task
 from pixel_fans.envs.spec import EnvSpec
 from pixel_fans.model import FNVAE
 from pixel_fans.run.config import TrainConfig, model_config, preset_defaults
-from pixel_fans.run.loop import run
+from pixel_fans.train import run
 from pixel_fans.viz import summarize
 from pixel_fans.viz.__main__ import main as viz_main
 from pixel_fans.viz.replay import replay

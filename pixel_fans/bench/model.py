@@ -33,6 +33,7 @@ from pixel_fans.agent.replay import ReplayBuffer
 from pixel_fans.envs import make_env
 from pixel_fans.envs.spec import EnvSpec
 from pixel_fans.model import FNVAE, FNVAEConfig
+from pixel_fans.model.objective import fnvae_loss
 from pixel_fans.model.training import ModelUpdater, to_model_batch
 from pixel_fans.run.evaluation import to_env_action
 
@@ -177,12 +178,13 @@ def _fwd_bwd(loss_fn: Callable[[Batch], torch.Tensor], model: FNVAE, batch: Batc
 
 def time_fwd_bwd(model: FNVAE, batch: Batch, bf16: bool, compiled: bool, warmup: int,
                  iters: int) -> tuple[float, float]:
-    """Median seconds of one forward+backward of `model.loss(batch).total`, and the seconds the
-    first (warm-up / compile) call took. Raises what torch.compile raises when it fails."""
+    """Median seconds of one forward+backward of `fnvae_loss(model, batch).total`, and the
+    seconds the first (warm-up / compile) call took. Raises what torch.compile raises when it
+    fails."""
     model.train()
 
     def loss_fn(b: Batch) -> torch.Tensor:
-        return model.loss(b).total
+        return fnvae_loss(model, b).total
 
     fn: Callable[[Batch], torch.Tensor] = torch.compile(loss_fn) if compiled else loss_fn
     start = time.perf_counter()

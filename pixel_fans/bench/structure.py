@@ -36,10 +36,10 @@ import torch
 
 from pixel_fans.bench.ci_baseline import ci_baseline, mask_f1
 from pixel_fans.envs.generated import CHANGES, SIZES, WITHIN_INTERVAL, GeneratedFNMDP
+from pixel_fans.run.cli import parse_config
 from pixel_fans.run.evaluation import pearson, theta_correlations
 from pixel_fans.run.loop import Trainer
 from pixel_fans.seeding import seed_everything
-from pixel_fans.train import parse_config
 
 SCORED_MASKS = ("s->s", "a->s", "theta_s->s", "s->r")
 """The masks of the goal; c^{a→r} (a small action cost) is printed but not scored."""

@@ -33,8 +33,8 @@ import gymnasium as gym
 import numpy as np
 
 from pixel_fans.envs.base import NonStationaryEnv
+from pixel_fans.envs.graph_paths import reward_ancestors
 from pixel_fans.envs.schedules import ACROSS_EPISODE, FactorSchedule
-from pixel_fans.model.graph import reward_ancestors
 
 # The default graph, rows are children. s->s: self-edges on all but s3, cross edges s1→s0,
 # s4→s1, s0→s2, s2→s5. θ^s acts on s0, s2, s4 (s4 has no action parent; θ^s moves it across

@@ -6,8 +6,9 @@ is the same class with the identity encoder: the state is observed, so state inf
 image decoder drop out and the observation terms become the state terms of Eq. A3–A4.
 
 Verbs (the paper's vocabulary): `encode`, `infer_factors`, `infer_states`, `transition`,
-`decode`, `reward`, `loss`; `observe` runs a batch of sequences (see `pixel_fans.model.batch`),
-`step` one new observation per env for acting. Recurrent state goes in and out as a `Carry`.
+`decode`, `reward`; `observe` runs a batch of sequences (see `pixel_fans.model.batch`), `step`
+one new observation per env for acting. Recurrent state goes in and out as a `Carry`. The
+objective is `model/objective.py`'s `fnvae_loss`, which reads the model's outputs.
 """
 
 from __future__ import annotations
@@ -30,13 +31,11 @@ from pixel_fans.model.decoders import (
 )
 from pixel_fans.model.factored import FactoredDynamics
 from pixel_fans.model.graph import LearnedGraph, MaskData
-from pixel_fans.model.losses import compute_terms, weighted_total
 from pixel_fans.model.masks import GraphMasks, MaskedInput
 from pixel_fans.model.state_inference import StateInference
 from pixel_fans.model.types import (
     Carry,
     FactorOutput,
-    LossOutput,
     SequenceOutput,
     StateOutput,
     StepOutput,
@@ -255,12 +254,6 @@ class FNVAE(nn.Module):
                                  batch["change_point"], carry, self.training,
                                  self.masks.sample(tuple(is_first.shape)))
         return out, carry._replace(action=action[:, -1], reward=batch["reward"][:, -1].float())
-
-    def loss(self, batch: Mapping[str, torch.Tensor], carry: Carry | None = None) -> LossOutput:
-        """All terms of Eq. A3–A13 on a batch, their weighted total, and the carry after it."""
-        out, carry = self.observe(batch, carry)
-        terms = compute_terms(self, dict(batch), out)
-        return LossOutput(weighted_total(terms, self), terms, out, carry)
 
     @torch.no_grad()
     def step(

@@ -22,6 +22,8 @@ from typing import Any
 
 import numpy as np
 
+from pixel_fans.envs.graph_paths import reward_ancestors, theta_ancestors
+
 GRAPH_MASKS = (
     "s->s", "a->s", "theta_s->s", "s->r", "a->r", "theta_s->theta_s", "theta_r->theta_r", "s->o",
 )
@@ -51,33 +53,6 @@ class MaskData:
         values = np.asarray(data["values"], dtype=int).reshape(len(data["rows"]), len(data["cols"]))
         probs = np.asarray(data.get("probs", values), dtype=float).reshape(values.shape)
         return cls(tuple(data["rows"]), tuple(data["cols"]), values, probs)
-
-
-def _closure(parents_of: np.ndarray, seeds: set[int]) -> list[int]:
-    """`seeds` and every node reachable from them by following `parents_of[child]` edges."""
-    reached, frontier = set(seeds), list(seeds)
-    while frontier:
-        child = frontier.pop()
-        for parent in np.flatnonzero(parents_of[child]).tolist():
-            if parent not in reached:
-                reached.add(parent)
-                frontier.append(parent)
-    return sorted(reached)
-
-
-def reward_ancestors(s_to_s: np.ndarray, s_to_r: np.ndarray) -> list[int]:
-    """State indices with a directed path to r: s_to_s `(d, d)` [child, parent], s_to_r `(d,)`."""
-    seeds = set(np.flatnonzero(np.asarray(s_to_r).reshape(-1) > 0).tolist())
-    return _closure(np.asarray(s_to_s) > 0, seeds)
-
-
-def theta_ancestors(
-    theta_to_s: np.ndarray, theta_to_theta: np.ndarray, targets: list[int]
-) -> list[int]:
-    """θ indices reaching any state in `targets`: directly (theta_to_s `(d, p)`) or via θ→θ."""
-    direct = np.asarray(theta_to_s)[targets] > 0 if targets else np.zeros((0, 0), bool)
-    seeds = set(np.flatnonzero(direct.any(0)).tolist()) if direct.size else set()
-    return _closure(np.asarray(theta_to_theta) > 0, seeds)
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ import numpy as np
 import torch
 
 from pixel_fans.model.fnvae import FNVAE
+from pixel_fans.model.objective import fnvae_loss
 from pixel_fans.model.types import Carry
 
 SEQUENCE_KEYS = ("obs", "action", "reward", "is_first", "change_point", "is_last")
@@ -90,7 +91,7 @@ class ModelUpdater:
         Returns `loss/<term>` values (or `model/skipped` when skipped)."""
         batch, carry = burn_in_carry(self.model, batch, carry, burn_in)
         self.model.train()
-        output = self.model.loss(batch, carry)
+        output = fnvae_loss(self.model, batch, carry)
         total = output.total
         self.optimizer.zero_grad(set_to_none=True)
         if torch.isfinite(total):

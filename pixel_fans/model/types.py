@@ -128,7 +128,7 @@ class LossOutput:
     total: torch.Tensor
     """Scalar to minimise: k1·rec + k2·pred + k3·KL + k4·sparse + k5·smooth."""
     terms: dict[str, torch.Tensor]
-    """Unweighted scalar terms by name (see `losses.py`)."""
+    """Unweighted scalar terms by name (see `objective.py`)."""
     output: SequenceOutput
     carry: Carry
     """The carry after the last step (for the next chunk of the same sequences)."""

@@ -1,4 +1,5 @@
-"""Command lines from frozen dataclasses: every field a flag, its docstring the `--help` text.
+"""The command line of `python -m pixel_fans.train`: every `TrainConfig` field a flag, its
+docstring the `--help` text, defaults from the chosen preset.
 
 Field docstrings (the string literal under a field, as CleanRL's `Args` has them) are read from
 the class's source with `ast`, so the help and the code cannot drift apart.
@@ -11,11 +12,19 @@ import ast
 import dataclasses
 import inspect
 import itertools
+import sys
 import textwrap
 import types
 import typing
 from collections.abc import Mapping, Sequence
-from typing import Any, TypeVar
+from typing import Any, NoReturn, TypeVar
+
+import torch
+
+from pixel_fans.run.config import PRESETS, TrainConfig, preset_defaults
+
+USAGE_ERROR = 2
+PROG = "python -m pixel_fans.train"
 
 T = TypeVar("T")
 
@@ -99,3 +108,47 @@ def dataclass_from_namespace(cls: type[T], namespace: argparse.Namespace) -> T:
     """Build `cls` from the parsed flags that name its fields."""
     names = {field.name for field in dataclasses.fields(cls)}  # type: ignore[arg-type]
     return cls(**{key: value for key, value in vars(namespace).items() if key in names})
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An argparse parser whose errors are one line (argparse prints the whole usage first)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(USAGE_ERROR, f"pixel_fans.train: error: {message} (see --help)\n")
+
+
+def default_preset() -> str:
+    """`paper` with CUDA, `cpu` without."""
+    return "paper" if torch.cuda.is_available() else "cpu"
+
+
+def build_parser(preset: str) -> argparse.ArgumentParser:
+    parser = OneLineParser(
+        prog=PROG,
+        description="Train FANS-RL (or the SAC / Oracle baselines) on a non-stationary task.",
+        epilog=f"presets: {', '.join(PRESETS)}; `python -m pixel_fans.envs` lists the tasks.",
+    )
+    add_dataclass_arguments(parser, TrainConfig, preset_defaults(preset))
+    parser.add_argument("--symbolic", dest="pixels", action="store_false",
+                        help="observe the symbolic state (the same as --no-pixels)")
+    return parser
+
+
+def parse_config(argv: Sequence[str] | None = None) -> TrainConfig:
+    """The `TrainConfig` of a command line (the preset is read first: it sets the defaults)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    first = OneLineParser(prog=PROG, add_help=False)
+    first.add_argument("--preset", choices=list(PRESETS), default=default_preset())
+    preset = first.parse_known_args(argv)[0].preset
+    namespace = build_parser(preset).parse_args(argv)
+    return dataclass_from_namespace(TrainConfig, namespace)
+
+
+def given_fields(argv: Sequence[str] | None = None) -> set[str]:
+    """The config fields that the command line sets itself (not from a default)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    unset = object()  # argparse fills in a default only where the namespace has no value yet
+    names = [field.name for field in dataclasses.fields(TrainConfig)]
+    namespace = argparse.Namespace(**dict.fromkeys(names, unset))
+    build_parser(default_preset()).parse_args(argv, namespace)
+    return {name for name in names if getattr(namespace, name) is not unset}

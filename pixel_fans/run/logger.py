@@ -1,9 +1,12 @@
-"""One logging interface with several outputs: terminal progress, metrics.jsonl, Rerun.
+"""One logging interface with several outputs: terminal progress, metrics.jsonl and a sink.
 
 Every metric row is a JSON object with `step` and namespaced keys (`train/episode_return`,
 `eval/return`, `loss/<term>`, `sac/<name>`, `perf/steps_per_s`), appended and flushed line by
 line so that a crash loses nothing already logged and the file is never rewritten. Logging never
 decides whether checkpoints are written.
+
+A `Sink` is whatever else records the run; the Rerun recording (`viz/model_views.py`'s
+`RerunSink`) is one, handed in by the entry point, so the run layer never imports viz.
 """
 
 from __future__ import annotations
@@ -12,20 +15,50 @@ import json
 import math
 import sys
 import time
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, Protocol
+
+import numpy as np
+
+from pixel_fans.agent import Percept
+from pixel_fans.envs.spec import EnvSpec
+from pixel_fans.model import FNVAE
 
 METRICS_FILE = "metrics.jsonl"
 
 
-class RunLogger:
-    """Writes metric rows to RUN_DIR/metrics.jsonl, a progress line, and an optional recorder."""
+class Sink(Protocol):
+    """A recorder of the run beside metrics.jsonl (times: env steps and episodes)."""
 
-    def __init__(self, run_dir: Path, total_steps: int, recorder: Any | None = None,
+    recording_id: str | None
+    """What a resumed run passes back to continue the same recording (None: nothing to)."""
+
+    def set_time(self, step: int, episode: int) -> None: ...
+
+    def log_scalars(self, values: Mapping[str, float]) -> None: ...
+
+    def log_graph(self, graph: Mapping[str, Any]) -> None: ...
+
+    def log_step(self, obs: np.ndarray, action: np.ndarray, percept: Percept,
+                 info: dict[str, Any]) -> None:
+        """The step's pictures and θ: o_t, its reconstruction, the prediction of o_{t+1}."""
+
+    def close(self) -> None: ...
+
+
+SinkFactory = Callable[[Any, EnvSpec, Path, FNVAE | None, str | None], Sink | None]
+"""(the run's `TrainConfig`, spec, run dir, model, the recording id to continue) → the run's
+sink, or None where its flags ask for none."""
+
+
+class RunLogger:
+    """Writes metric rows to RUN_DIR/metrics.jsonl, a progress line, and an optional sink."""
+
+    def __init__(self, run_dir: Path, total_steps: int, sink: Sink | None = None,
                  stream: IO[str] | None = None) -> None:
         self.total_steps = total_steps
-        self.recorder = recorder
+        self.sink = sink
         self._stream = stream if stream is not None else sys.stderr
         path = run_dir / METRICS_FILE
         self._file = open(path, "a", encoding="utf-8")  # noqa: SIM115
@@ -38,8 +71,9 @@ class RunLogger:
         self._last_step: int | None = None
         self._latest: dict[str, float] = {}
 
-    def log(self, step: int, values: Mapping[str, float]) -> None:
-        """Append one metric row (non-finite values are written as null)."""
+    def log(self, step: int, values: Mapping[str, float], episode: int = 0) -> None:
+        """Append one metric row (non-finite values are written as null); the sink gets it at
+        (`step`, `episode`)."""
         row: dict[str, Any] = {"step": step}
         for key, value in values.items():
             number = float(value)
@@ -47,9 +81,26 @@ class RunLogger:
         self._file.write(json.dumps(row, sort_keys=True) + "\n")
         self._file.flush()
         self._latest.update({k: v for k, v in row.items() if k != "step" and v is not None})
-        if self.recorder is not None:
-            self.recorder.log_scalars({k: v for k, v in row.items()
-                                       if k != "step" and v is not None})
+        if self.sink is not None:
+            self.sink.set_time(step, episode)
+            self.sink.log_scalars({k: v for k, v in row.items() if k != "step" and v is not None})
+
+    def log_graph(self, step: int, episode: int, graph: Mapping[str, Any]) -> None:
+        """The learned graph (graph.json's content), to the sink."""
+        if self.sink is not None:
+            self.sink.set_time(step, episode)
+            self.sink.log_graph(graph)
+
+    def log_step(self, step: int, episode: int, obs: np.ndarray, action: np.ndarray,
+                 percept: Percept, info: dict[str, Any]) -> None:
+        """One step's views (`Sink.log_step`), to the sink."""
+        if self.sink is not None:
+            self.sink.set_time(step, episode)
+            self.sink.log_step(obs, action, percept, info)
+
+    @property
+    def recording_id(self) -> str | None:
+        return self.sink.recording_id if self.sink is not None else None
 
     def steps_per_second(self, step: int) -> float:
         """Env steps per second since the previous call (wall clock; kept out of metrics)."""
@@ -63,8 +114,8 @@ class RunLogger:
     def progress(self, step: int, phase: str) -> None:
         """One progress line: step, steps/s, the latest return, success and losses."""
         rate = self.steps_per_second(step)
-        if self.recorder is not None:
-            self.recorder.log_scalars({"perf/steps_per_s": rate})
+        if self.sink is not None:
+            self.sink.log_scalars({"perf/steps_per_s": rate})
         shown = [f"{phase} {step}/{self.total_steps}", f"{rate:.0f} steps/s"]
         for key in ("train/episode_return", "train/success", "eval/return", "eval/success"):
             if key in self._latest:
@@ -75,12 +126,12 @@ class RunLogger:
         print(" | ".join(shown + losses[:4]), file=self._stream, flush=True)
 
     def close(self) -> None:
-        """Flush and close the metrics file and the recorder (idempotent)."""
+        """Flush and close the metrics file and the sink (idempotent)."""
         if not self._file.closed:
             self._file.close()
-        if self.recorder is not None:
-            self.recorder.close()
-            self.recorder = None
+        if self.sink is not None:
+            self.sink.close()
+            self.sink = None
 
 
 def _ends_mid_line(path: Path) -> bool:

@@ -33,7 +33,7 @@ from pixel_fans.run.checkpoint import checkpoint_paths, load_latest, save_checkp
 from pixel_fans.run.config import TrainConfig, agent_config, save_config
 from pixel_fans.run.evaluation import evaluate, theta_vector, to_env_action
 from pixel_fans.run.interrupts import EXIT_CODES, RunInterrupted, StopRequest, stop_on_signals
-from pixel_fans.run.logger import RunLogger
+from pixel_fans.run.logger import RunLogger, SinkFactory
 from pixel_fans.run.progress import GoalDistances
 from pixel_fans.run.restore import load_config, misfit_error, set_threads
 from pixel_fans.run.setup import (
@@ -46,7 +46,6 @@ from pixel_fans.run.setup import (
     resolve_pixels,
 )
 from pixel_fans.seeding import derive_seed, seed_everything
-from pixel_fans.viz.model_views import build_recorder, log_step_views
 
 RELABELS = 10
 """Times the model initialisation relabels its random episodes with the θ it infers."""
@@ -150,8 +149,8 @@ class Trainer:
         self.model.freeze_graph()
         graph = self.model.graph()
         graph.save(self.run_dir / "graph.json")
-        if self.logger is not None and self.logger.recorder is not None:
-            self.logger.recorder.log_graph(graph.to_json())
+        if self.logger is not None:
+            self.logger.log_graph(self.step, self.episodes, graph.to_json())
 
     def _fill_replay(self, episodes: list[list[tuple]]) -> None:
         """Put the initial episodes into replay with the θ the trained model infers for them."""
@@ -320,21 +319,15 @@ class Trainer:
     # --- logging and checkpoints ---------------------------------------------------------------
 
     def _log(self, values: dict[str, float]) -> None:
-        if self.logger is None:
-            return
-        if self.logger.recorder is not None:
-            self.logger.recorder.set_time(self.step, self.episodes)
-        self.logger.log(self.step, values)
+        if self.logger is not None:
+            self.logger.log(self.step, values, self.episodes)
 
     def _log_views(self, obs: np.ndarray, action: np.ndarray, percept: Percept,
                    info: dict) -> None:
-        if self.logger is None or self.logger.recorder is None:
-            return
-        self.logger.recorder.set_time(self.step, self.episodes)
-        log_step_views(self.logger.recorder, self.model, self.spec, obs, action, percept, info)
+        if self.logger is not None:
+            self.logger.log_step(self.step, self.episodes, obs, action, percept, info)
 
     def payload(self, mid_episode: bool, finished: bool = False) -> dict[str, Any]:
-        recorder = self.logger.recorder if self.logger is not None else None
         return {
             "config": self.config.to_json(),
             "step": self.step, "policy_steps": self.policy_steps, "episodes": self.episodes,
@@ -347,7 +340,7 @@ class Trainer:
             "latest": dict(self.latest), "last_eval": dict(self.last_eval),
             "last_eval_step": self.last_eval_step,
             # so that a resumed run's recording file continues this one (viz/recording_files.py)
-            "recording_id": recorder.recording_id if recorder is not None else None,
+            "recording_id": self.logger.recording_id if self.logger is not None else None,
         }
 
     def save(self, mid_episode: bool, finished: bool = False) -> Path:
@@ -395,9 +388,12 @@ def restore_trainer(run_dir: Path, device: str = "auto") -> tuple[Trainer, Path]
 
 
 def run(config: TrainConfig, *, stop_after: int | None = None,
-        resume_overrides: Collection[str] = ()) -> dict[str, float]:
+        resume_overrides: Collection[str] = (),
+        sink_factory: SinkFactory | None = None) -> dict[str, float]:
     """Train as `config` says; returns the final summary (also printed and logged).
 
+    sink_factory: builds the run's recorder beside metrics.jsonl (`pixel_fans.train.run` passes
+    the Rerun one; None: metrics.jsonl alone).
     stop_after: stop cleanly at the first episode end after this many policy steps, with a
     checkpoint (for resume tests), as if the run had been interrupted there.
     resume_overrides: with `config.resume`, the fields (of `RESUME_OVERRIDES`) taken from
@@ -425,9 +421,9 @@ def run(config: TrainConfig, *, stop_after: int | None = None,
         else:
             run_dir.mkdir(parents=True, exist_ok=True)
             save_config(config, run_dir)
-        recorder = build_recorder(config, trainer.spec, run_dir, trainer.model,
-                                  recording_id=state.get("recording_id") if state else None)
-        trainer.logger = RunLogger(run_dir, config.total_steps, recorder)
+        sink = sink_factory(config, trainer.spec, run_dir, trainer.model,
+                            state.get("recording_id") if state else None) if sink_factory else None
+        trainer.logger = RunLogger(run_dir, config.total_steps, sink)
         options = f" [{config.task_options}]" if config.task_options else ""
         print(f"pixel_fans: {config.task}{options} "
               f"({'pixels' if trainer.spec.pixels else 'symbolic'}), "

@@ -1,8 +1,12 @@
-"""What the trainer shows in Rerun at a step: frames beside the model's reconstruction and
-one-step prediction, inferred θ against the truth, and (Sawyer) goal and end-effector points."""
+"""What a run shows in Rerun at a step: frames beside the model's reconstruction and one-step
+prediction, inferred θ against the truth, and (Sawyer) goal and end-effector points.
+
+`rerun_sink` is the `run.logger.SinkFactory` that `pixel_fans.train` hands the training loop:
+the run layer reaches Rerun only through it."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +40,37 @@ def build_recorder(config: TrainConfig, spec: EnvSpec, run_dir: Path, model: FNV
         latent_theta_r=model.dims.theta_r_dim if model is not None else 0,
         show_positions=spec.state_names[:3] == HAND, recording_id=recording_id,
     )
+
+
+class RerunSink:
+    """A run's `RerunRecorder` as the training loop's `Sink`: the step views need the model."""
+
+    def __init__(self, recorder: RerunRecorder, model: FNVAE | None, spec: EnvSpec) -> None:
+        self.recorder, self.model, self.spec = recorder, model, spec
+        self.recording_id: str | None = recorder.recording_id
+
+    def set_time(self, step: int, episode: int) -> None:
+        self.recorder.set_time(step, episode)
+
+    def log_scalars(self, values: Mapping[str, float]) -> None:
+        self.recorder.log_scalars(values)
+
+    def log_graph(self, graph: Mapping[str, Any]) -> None:
+        self.recorder.log_graph(graph)
+
+    def log_step(self, obs: np.ndarray, action: np.ndarray, percept: Percept,
+                 info: dict[str, Any]) -> None:
+        log_step_views(self.recorder, self.model, self.spec, obs, action, percept, info)
+
+    def close(self) -> None:
+        self.recorder.close()
+
+
+def rerun_sink(config: TrainConfig, spec: EnvSpec, run_dir: Path, model: FNVAE | None,
+               recording_id: str | None) -> RerunSink | None:
+    """The training run's Rerun sink from its flags (None with --no-rerun)."""
+    recorder = build_recorder(config, spec, run_dir, model, recording_id)
+    return None if recorder is None else RerunSink(recorder, model, spec)
 
 
 @torch.no_grad()

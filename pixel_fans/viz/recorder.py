@@ -23,7 +23,7 @@ import cv2
 import numpy as np
 import rerun as rr
 
-from pixel_fans.viz import blueprint as bp
+import pixel_fans.viz.blueprint as bp
 from pixel_fans.viz.graph import causal_graph, mask_figure, parse_masks
 from pixel_fans.viz.sinks import open_sinks
 

@@ -1,0 +1,140 @@
+"""The FN-VAE objective, Eq. A3–A13, every term by name: `fnvae_loss(model, batch, carry)`.
+
+Terms are negative log-likelihoods and KLs to *minimise* (the appendix writes L_vae as an objective
+with log-likelihoods and subtracted KL, sparsity and smoothness; Alg. A1 then descends its
+gradient, so the signs are flipped here once, consistently):
+
+    total = k1 (rec_obs | rec_dyn  + rec_rw) + k2 (pred_obs | pred_dyn + pred_rw)
+          + k3 (kl_theta_s + kl_theta_r [+ kl_s]) + k4 sparse + k5 smooth
+
+Pixel mode (Eq. A9–A13): `rec_obs` −log p_α1(o_t | s_t; c^{s→o}), `pred_obs` −log p_α2(o_{t+1} |
+s_t, a_t, θ^s), `kl_s` KL(q_φ^o(s_t | τ, θ^s) ‖ p_γ^o(s_t | s_{t-1}, a_{t-1}, θ^s; C)).
+Symbolic mode (Eq. A3–A7): the observation terms are the state terms, `rec_dyn` −log p(s_t |
+s_{t-1}, a_{t-1}, θ^s; C) and `pred_dyn` −log p_α2(s_{t+1} | s_t, a_t, θ^s); there is no `kl_s`.
+Both: `rec_rw` −log p_β1(r_t | s_t, a_t, θ^r; c), `pred_rw` −log p_β2(r_{t+1} | s_t, a_t, a_{t+1},
+θ^r), `kl_theta_s`, `kl_theta_r` (Eq. A5/A11), `sparse` (Eq. A6/A12), `smooth` (Eq. A7/A13, or
+the MA / EMA variants of C.5). With `mask_gradient = "contrast"`, `mask_contrast` (value 0)
+carries the masks' gradient from the rec and KL terms that read them (`GraphMasks.
+contrast_surrogate`), already weighted.
+
+Scales: likelihood terms sum over the dimensions of one step (pixels: k·H·W·3 values) and average
+over the steps they apply to (the reward terms skip an episode's final row, whose action and
+reward are padding: `batch.valid_actions`); θ KLs sum over dimensions and over the steps that pay
+them, divided by B·T (a per-step rate, so a segment pays once); `smooth` averages over the
+B·(T-1) step pairs; `sparse` is the plain weighted L1 over mask probabilities, once per update.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import torch
+
+from pixel_fans.model.batch import valid_actions
+from pixel_fans.model.fnvae import FNVAE
+from pixel_fans.model.losses import gaussian_kl, gaussian_nll, kl_rate, masked_mean, smoothness
+from pixel_fans.model.types import Carry, LossOutput, SequenceOutput
+
+DYNAMICS_MASKS = ("s_to_s", "a_to_s", "theta_s_to_s")
+
+
+def fnvae_loss(model: FNVAE, batch: Mapping[str, torch.Tensor],
+               carry: Carry | None = None) -> LossOutput:
+    """All terms of Eq. A3–A13 on a batch, their weighted total, and the carry after it."""
+    out, carry = model.observe(batch, carry)
+    terms = compute_terms(model, dict(batch), out)
+    return LossOutput(weighted_total(terms, model), terms, out, carry)
+
+
+def compute_terms(
+    model: FNVAE, batch: dict[str, torch.Tensor], out: SequenceOutput
+) -> dict[str, torch.Tensor]:
+    """Every unweighted loss term of one batch, by name (see the module docstring)."""
+    cfg, dims = model.config, model.dims
+    is_first = batch["is_first"]
+    action = batch["action"].to(out.features.dtype)
+    reward = model.normalize_reward(batch["reward"])
+    states, factors, masks = out.states, out.factors, out.masks
+    s, theta_s, theta_r = states.sample, factors.theta_s, factors.theta_r
+    has_next = torch.zeros_like(is_first)
+    has_next[:, :-1] = ~is_first[:, 1:]
+    acted = valid_actions(batch)  # an episode's final row holds padding, not an action
+    terms: dict[str, torch.Tensor] = {}
+    contrast = model.masks.contrasting
+    surrogates: list[torch.Tensor] = []
+    steps = float(is_first.numel())
+
+    def judge(keys: tuple[str, ...], loss: torch.Tensor, valid: torch.Tensor, weight: float,
+              averaged_over_valid: bool = True) -> None:
+        """The contrast gradient of `keys` from a per-child, per-step loss `(B, T, rows)`."""
+        if contrast:
+            share = 1.0 if averaged_over_valid else valid.sum().item() / steps
+            surrogates.extend(model.masks.contrast_surrogate(key, loss, masks[key], valid,
+                                                             weight * share) for key in keys)
+
+    prior_mean, prior_std = model.transition(out.prev_state, out.prev_action, theta_s, masks,
+                                             out.has_prev_state)
+    next_mean, next_std = model.predict_next_state(s[:, :-1], action[:, :-1], theta_s[:, :-1])
+    if dims.pixels:
+        target = batch["obs"].to(s.dtype).div(255.0).sub(0.5)
+        recon = model.decode(s, masks)
+        rec_obs = gaussian_nll(target, recon, cfg.pixel_std).flatten(2).sum(-1)
+        judge(("s_to_o",), rec_obs.unsqueeze(-1), torch.ones_like(is_first), cfg.k_rec)
+        terms["rec_obs"] = rec_obs.mean()
+        # Alg. A1 moves the masks G only by rec, KL and sparse terms: prediction sees them fixed.
+        s_to_o = masks["s_to_o"].detach()
+        s_to_o = s_to_o[:, :-1] if s_to_o.dim() == 4 else s_to_o  # per-step masks: steps 0..T-2
+        predicted = model.decode(next_mean, {**masks, "s_to_o": s_to_o})
+        nll = gaussian_nll(target[:, 1:], predicted, cfg.pixel_std).flatten(2).sum(-1)
+        terms["pred_obs"] = masked_mean(nll, has_next[:, :-1])
+        has = out.has_prev_state.unsqueeze(-1)
+        prior_mean = torch.where(has, prior_mean, torch.zeros_like(prior_mean))
+        prior_std = torch.where(has, prior_std, torch.ones_like(prior_std))
+        kl_s_dims = gaussian_kl(states.mean, states.std, prior_mean, prior_std)
+        judge(DYNAMICS_MASKS, kl_s_dims, out.has_prev_state, cfg.k_kl, averaged_over_valid=False)
+        kl_s = kl_s_dims.sum(-1)
+        terms["kl_s"] = kl_s.clamp_min(cfg.kl_free_nats).mean() if cfg.kl_free_nats else kl_s.mean()
+    else:
+        nll_dims = gaussian_nll(s, prior_mean, prior_std)
+        judge(DYNAMICS_MASKS, nll_dims, out.has_prev_state, cfg.k_rec)
+        terms["rec_dyn"] = masked_mean(nll_dims.sum(-1), out.has_prev_state)
+        nll = gaussian_nll(s[:, 1:], next_mean, next_std).sum(-1)
+        terms["pred_dyn"] = masked_mean(nll, has_next[:, :-1])
+
+    reward_mean, reward_std = model.reward(s, action, theta_r, masks, acted)
+    rec_rw = gaussian_nll(reward, reward_mean, reward_std)
+    judge(("s_to_r", "a_to_r"), rec_rw.unsqueeze(-1), acted, cfg.k_rec)
+    terms["rec_rw"] = masked_mean(rec_rw, acted)
+    next_mean, next_std = model.predict_reward(
+        s[:, :-1], action[:, :-1], action[:, 1:], theta_r[:, :-1]
+    )
+    nll = gaussian_nll(reward[:, 1:], next_mean, next_std)
+    terms["pred_rw"] = masked_mean(nll, has_next[:, :-1] & acted[:, 1:])
+
+    parts = model.change_factors.kl_parts(factors, masks)
+    for name, (mean_q, std_q, mean_p, std_p) in parts.items():
+        kl_dims = gaussian_kl(mean_q, std_q, mean_p, std_p)
+        judge((f"{name}_to_{name}",), kl_dims, factors.kl_rows, cfg.k_kl,
+              averaged_over_valid=False)
+        terms[f"kl_{name}"] = kl_rate(kl_dims.sum(-1), factors.kl_rows, cfg.kl_free_nats)
+
+    terms["sparse"] = model.masks.sparsity()
+    terms["smooth"] = smoothness(
+        theta_s, cfg.smoothness, cfg.smooth_window, cfg.smooth_beta
+    ) + smoothness(theta_r, cfg.smoothness, cfg.smooth_window, cfg.smooth_beta)
+    if surrogates:
+        terms["mask_contrast"] = torch.stack(surrogates).sum()
+    return terms
+
+
+def weighted_total(terms: dict[str, torch.Tensor], model: FNVAE) -> torch.Tensor:
+    """k1·rec + k2·pred + k3·KL + k4·sparse + k5·smooth over the terms present."""
+    cfg = model.config
+    groups = {
+        "rec": cfg.k_rec, "pred": cfg.k_pred, "kl": cfg.k_kl,
+        "sparse": cfg.k_sparse, "smooth": cfg.k_smooth, "mask": 1.0,  # weighted inside
+    }
+    total = next(iter(terms.values())).new_zeros(())
+    for name, value in terms.items():
+        total = total + groups[name.split("_")[0]] * value
+    return total
