@@ -29,6 +29,10 @@ Policy = Callable[[Percept, np.ndarray], np.ndarray]
 """(percept, true θ) → action in [-1, 1]."""
 
 
+class EvaluationStopped(Exception):
+    """`evaluate`'s `stopped()` said so after a step: the evaluation was dropped unfinished."""
+
+
 def theta_vector(spec: EnvSpec, info: dict) -> np.ndarray:
     """The true factors of `info["theta"]` in the spec's order (θ^s names, then θ^r)."""
     theta = info.get("theta", {})
@@ -43,9 +47,12 @@ def to_env_action(action: np.ndarray, space: gym.Space) -> np.ndarray:
 
 
 def evaluate(env: gym.Env, train_env: gym.Env, spec: EnvSpec, perception: Perception,
-             policy: Policy, episodes: int, video_path: Path | None = None) -> dict[str, float]:
+             policy: Policy, episodes: int, video_path: Path | None = None,
+             on_episode: Callable[[], None] | None = None,
+             stopped: Callable[[], bool] | None = None) -> dict[str, float]:
     """Mean return (and success and goal distances where the task reports them, `progress.py`)
-    over `episodes` episodes."""
+    over `episodes` episodes. `on_episode` is called after each one; where `stopped()` turns
+    true after a step, `EvaluationStopped` is raised (a signal: the caller saves and stops)."""
     share_process(train_env, env)
     perception.reset()
     returns, successes, frames = [], [], []
@@ -72,10 +79,14 @@ def evaluate(env: gym.Env, train_env: gym.Env, spec: EnvSpec, perception: Percep
             done = terminated or truncated
             percept = perception.observe(obs, action, float(reward), False,
                                          change_point(spec, False, int(info["global_step"])))
+            if stopped is not None and stopped():
+                raise EvaluationStopped
         returns.append(total)
         successes.append(success)
         goal_distances.append(tracker.metrics("eval"))
         tracker.reset()
+        if on_episode is not None:
+            on_episode()
     if video_path is not None and frames:
         from pixel_fans.run.video import save_video
 

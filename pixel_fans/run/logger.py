@@ -24,6 +24,7 @@ import numpy as np
 from pixel_fans.agent import Percept
 from pixel_fans.envs.spec import EnvSpec
 from pixel_fans.model import FNVAE
+from pixel_fans.run.progress import PhaseProgress, format_duration
 
 METRICS_FILE = "metrics.jsonl"
 
@@ -112,11 +113,13 @@ class RunLogger:
         return rate
 
     def progress(self, step: int, phase: str) -> None:
-        """One progress line: step, steps/s, the latest return, success and losses."""
+        """One progress line: step, steps/s, ETA, the latest return, success and losses."""
         rate = self.steps_per_second(step)
         if self.sink is not None:
             self.sink.log_scalars({"perf/steps_per_s": rate})
         shown = [f"{phase} {step}/{self.total_steps}", f"{rate:.0f} steps/s"]
+        if rate > 0 and step < self.total_steps:
+            shown.append(f"ETA {format_duration((self.total_steps - step) / rate)}")
         for key in ("train/episode_return", "train/success", "eval/return", "eval/success"):
             if key in self._latest:
                 label = key.split("/", 1)[1].replace("episode_", "")
@@ -124,6 +127,10 @@ class RunLogger:
                 shown.append(f"{label} {self._latest[key]:.3g}")
         losses = [f"{k[5:]} {v:.3g}" for k, v in self._latest.items() if k.startswith("loss/")]
         print(" | ".join(shown + losses[:4]), file=self._stream, flush=True)
+
+    def phase(self, label: str, total: int, unit: str) -> PhaseProgress:
+        """A progress display for one phase (initial episodes, model updates, evaluation)."""
+        return PhaseProgress(label, total, unit, self._stream)
 
     def close(self) -> None:
         """Flush and close the metrics file and the sink (idempotent)."""

@@ -31,10 +31,10 @@ from pixel_fans.envs.schedules import restore_rng, rng_state
 from pixel_fans.model.training import to_model_batch
 from pixel_fans.run.checkpoint import checkpoint_paths, load_latest, save_checkpoint
 from pixel_fans.run.config import TrainConfig, agent_config, save_config
-from pixel_fans.run.evaluation import evaluate, theta_vector, to_env_action
+from pixel_fans.run.evaluation import EvaluationStopped, evaluate, theta_vector, to_env_action
 from pixel_fans.run.interrupts import EXIT_CODES, RunInterrupted, StopRequest, stop_on_signals
 from pixel_fans.run.logger import RunLogger, SinkFactory
-from pixel_fans.run.progress import GoalDistances
+from pixel_fans.run.progress import GoalDistances, PhaseProgress
 from pixel_fans.run.restore import load_config, misfit_error, set_threads
 from pixel_fans.run.setup import (
     check_rendering,
@@ -52,6 +52,16 @@ RELABELS = 10
 MAX_SKIPPED_UPDATES = 20
 """Non-finite model (or SAC) updates in a row after which the run stops (the last checkpoint is
 kept)."""
+
+
+def _stop_initialisation(stop: StopRequest | None, doing: str) -> None:
+    """Raise `RunInterrupted` where a signal came during the initialisation."""
+    if stop:
+        assert stop.signal is not None
+        raise RunInterrupted(
+            f"{stop.signal.name} while {doing}: stopped before the first checkpoint (it is "
+            "written when the model initialisation ends), so there is nothing to resume; run "
+            "the same command again to start over", EXIT_CODES[stop.signal])
 
 
 class TrainingDiverged(RuntimeError):
@@ -88,8 +98,11 @@ class Trainer:
         its process runs on across episodes, as gymnasium recommends."""
         return self.env.reset()
 
-    def initialise(self) -> None:
-        """Alg. A2 lines 3-6: random episodes, the model learned on them, the graph fixed."""
+    def initialise(self, stop: StopRequest | None = None) -> None:
+        """Alg. A2 lines 3-6: random episodes, the model learned on them, the graph fixed.
+
+        A signal (`stop`) ends it within a step or a model update: `RunInterrupted`, with no
+        checkpoint (none exists before initialisation ends)."""
         config, spec = self.config, self.spec
         episodes: list[list[tuple[np.ndarray, np.ndarray, float, bool, bool, dict]]] = []
         scratch = self.agent.replay_buffer(max(config.init_episodes * (spec.episode_length + 1), 2))
@@ -101,6 +114,7 @@ class Trainer:
                          theta_r=np.zeros(dims.theta_r_dim, np.float32))
             if spec.pixels:
                 blank["latent_state"] = np.zeros(dims.state_dim, np.float32)
+        progress = self._phase("random episodes", config.init_episodes, "episodes")
         for _ in range(config.init_episodes):
             obs, info = self._reset_env()
             rows: list[tuple[np.ndarray, np.ndarray, float, bool, bool, dict]] = []
@@ -118,6 +132,7 @@ class Trainer:
                 self.step += 1
                 done, first = terminated or truncated, False
                 obs, info = next_obs, next_info
+                _stop_initialisation(stop, "collecting random episodes")
             scratch.add_final(obs, theta_true=theta_vector(spec, info),
                               change_point=change_point(spec, False, int(info["global_step"])),
                               theta_s=blank["theta_s"], theta_r=blank["theta_r"],
@@ -125,11 +140,19 @@ class Trainer:
             rows.append((obs, np.zeros(spec.action_dim, np.float32), 0.0, False, False, info))
             episodes.append(rows)
             self.episodes += 1
+            progress.advance()
+        progress.close()
         if self.model is not None:
-            self._fit_model(scratch)
+            self._fit_model(scratch, stop)
         self._fill_replay(episodes)
 
-    def _fit_model(self, scratch: ReplayBuffer) -> None:
+    def _phase(self, label: str, total: int, unit: str) -> PhaseProgress:
+        """A phase's progress on the run's stderr (silent without a logger, as in benchmarks)."""
+        if self.logger is not None:
+            return self.logger.phase(label, total, unit)
+        return PhaseProgress(label, total, unit, None)
+
+    def _fit_model(self, scratch: ReplayBuffer, stop: StopRequest | None = None) -> None:
         """Alg. A2 line 5. The random episodes carry no θ yet: `RELABELS` times, evenly over the
         updates, the model being fitted labels them with its own θ chain, so that its windows
         start from a θ_{m-1} as acting's steps do (`model_training`)."""
@@ -139,6 +162,7 @@ class Trainer:
         sample = scratch.sample_sequences(max(config.model_batch, 8), length, self.rng)
         self.model.fit_normalization(to_model_batch(sample, self.device))
         relabel_every = max(config.init_updates // RELABELS, 1)
+        progress = self._phase("model initialisation", config.init_updates, "updates")
         for update in range(config.init_updates):
             self.model.anneal(update)
             if update % relabel_every == 0:
@@ -146,6 +170,9 @@ class Trainer:
             values = self._model_update(scratch)
             if (update + 1) % max(config.init_updates // 5, 1) == 0:
                 self._log({f"init/{key}": value for key, value in values.items()})
+            progress.advance()
+            _stop_initialisation(stop, "fitting the model")
+        progress.close()
         self.model.freeze_graph()
         graph = self.model.graph()
         graph.save(self.run_dir / "graph.json")
@@ -263,7 +290,7 @@ class Trainer:
                         config.model_lr_decay ** (self.episodes - config.init_episodes))
                 episode_return, episode_success, length = 0.0, False, 0
                 if self.policy_steps >= self.next_eval:
-                    self._evaluate()
+                    self._evaluate(stop)
                 if self.policy_steps >= self.next_checkpoint or (
                         stop_after is not None and self.policy_steps >= stop_after):
                     while self.next_checkpoint <= self.policy_steps:
@@ -302,19 +329,31 @@ class Trainer:
         self.distances.reset()
         self._log(values)
 
-    def _evaluate(self) -> None:
+    def _evaluate(self, stop: StopRequest | None = None) -> bool:
+        """An evaluation phase, logged; False where a signal (`stop`) cut it short (nothing is
+        logged, and the next evaluation is still due)."""
         config = self.config
+        due = self.next_eval
         while self.next_eval <= self.policy_steps:
             self.next_eval += config.eval_every if config.eval_every > 0 else config.total_steps
         video = None
         if config.save_video:
             video = self.run_dir / "videos" / f"eval_step_{self.step:09d}.mp4"
             video.parent.mkdir(exist_ok=True)
-        metrics = evaluate(self.eval_env, self.env, self.spec, self.eval_perception,
-                           lambda percept, theta: self.agent.act(percept, theta, True),
-                           config.eval_episodes, video)
+        progress = self._phase("evaluation", config.eval_episodes, "episodes")
+        try:
+            metrics = evaluate(self.eval_env, self.env, self.spec, self.eval_perception,
+                               lambda percept, theta: self.agent.act(percept, theta, True),
+                               config.eval_episodes, video, progress.advance,
+                               (lambda: bool(stop)) if stop is not None else None)
+        except EvaluationStopped:
+            self.next_eval = due
+            return False
+        finally:
+            progress.close()
         self.last_eval, self.last_eval_step = metrics, self.policy_steps
         self._log(metrics)
+        return True
 
     # --- logging and checkpoints ---------------------------------------------------------------
 
@@ -434,13 +473,18 @@ def run(config: TrainConfig, *, stop_after: int | None = None,
             if state is not None:
                 trainer.restore(state)
             else:
-                trainer.initialise()
+                trainer.initialise(stop)
                 trainer.save(mid_episode=False)
             trainer.learn(stop, stop_after)
             if stop_after is not None and trainer.policy_steps < config.total_steps:
                 return dict(trainer.last_eval)
-            if trainer.last_eval_step != trainer.policy_steps:
-                trainer._evaluate()
+            if trainer.last_eval_step != trainer.policy_steps and not trainer._evaluate(stop):
+                trainer.save(mid_episode=False)
+                assert stop.signal is not None
+                raise RunInterrupted(
+                    f"{stop.signal.name} during the final evaluation: checkpoint written at "
+                    f"step {trainer.step}; continue with --resume {run_dir}",
+                    EXIT_CODES[stop.signal])
             trainer.save(mid_episode=False, finished=True)
             if trainer.model is not None:
                 trainer.model.graph().save(run_dir / "graph.json")
