@@ -51,7 +51,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     from pixel_fans.run.setup import UsageError
 
     try:
-        run(config, resume_overrides=overrides)
+        command = ["python", "-m", "pixel_fans.train",
+                   *(sys.argv[1:] if argv is None else argv)]
+        run(config, resume_overrides=overrides, command=command)
     except (UsageError, RenderingUnavailable, NoCheckpoint, UnsafeCheckpoint) as error:
         return _fail(f"error: {error}", USAGE_ERROR)
     except TrainingDiverged as error:

@@ -1,10 +1,10 @@
 """The package's layering, read from its own imports: arrows only point down, and no circles.
 
 Floors, bottom up: `seeding`; `envs` and `encoders`; `model`; `agent`; `run`; `viz`, `bench` and
-`examples`; the entry points (`pixel_fans.train`, the package `__init__`'s `load`). A module may
-import its own package and any floor below its own, never a floor above or a sibling package on
-its floor. Imports under `if TYPE_CHECKING:` are annotations only and are skipped; imports inside
-functions count.
+`examples`; the entry points (`train`, `evaluate`, `plot`, the package `__init__`'s `load`). A
+module may import its own package and any floor below its own, never a floor above or a sibling
+package on its floor. Imports under `if TYPE_CHECKING:` are annotations only and are skipped;
+imports inside functions count.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ FLOORS = {
     "agent": 3,
     "run": 4,
     "viz": 5, "bench": 5, "examples": 5,
-    "train": 6, "__init__": 6,
+    "train": 6, "evaluate": 6, "plot": 6, "__init__": 6,
 }
 MAX_ROOT_MODULES = 4
 """Modules in the package root besides `__init__` and `__main__` (issue 23)."""

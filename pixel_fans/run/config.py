@@ -164,6 +164,9 @@ class TrainConfig:
     """Write no recording at all."""
     rerun_every: int = 500
     """Policy steps between logged frames / reconstructions / predictions / θ (sparse)."""
+    tensorboard: bool = False
+    """Also write the metrics as TensorBoard scalars to RUN_DIR/tensorboard (needs the
+    tensorboard package: pip install 'pixel_fans[tensorboard]')."""
     save_video: bool = False
     """Also save each evaluation's first episode as an MP4 in RUN_DIR/videos."""
 

@@ -14,6 +14,7 @@ invertible map, so a sign or scale says nothing; a factor that did not vary is l
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import cast
 
@@ -46,14 +47,29 @@ def to_env_action(action: np.ndarray, space: gym.Space) -> np.ndarray:
     return (low + (np.asarray(action) + 1.0) * 0.5 * (high - low)).astype(box.dtype)
 
 
-def evaluate(env: gym.Env, train_env: gym.Env, spec: EnvSpec, perception: Perception,
+@dataclass(frozen=True)
+class Evaluation:
+    """What one evaluation measured."""
+
+    metrics: dict[str, float]
+    """`eval/return` (mean), `eval/return_std`, `eval/success`, goal distances and
+    `eval/theta_corr/<factor>` where they apply."""
+    returns: list[float]
+    """Per episode."""
+    successes: list[bool] | None
+    """Per episode; None for tasks that report no success."""
+
+
+def evaluate(env: gym.Env, train_env: gym.Env | None, spec: EnvSpec, perception: Perception,
              policy: Policy, episodes: int, video_path: Path | None = None,
              on_episode: Callable[[], None] | None = None,
-             stopped: Callable[[], bool] | None = None) -> dict[str, float]:
-    """Mean return (and success and goal distances where the task reports them, `progress.py`)
-    over `episodes` episodes. `on_episode` is called after each one; where `stopped()` turns
-    true after a step, `EvaluationStopped` is raised (a signal: the caller saves and stops)."""
-    share_process(train_env, env)
+             stopped: Callable[[], bool] | None = None) -> Evaluation:
+    """Return (and success and goal distances where the task reports them, `progress.py`)
+    over `episodes` episodes, on the process `train_env` is at (None: `env`'s own).
+    `on_episode` is called after each one; where `stopped()` turns true after a step,
+    `EvaluationStopped` is raised (a signal: the caller saves and stops)."""
+    if train_env is not None:
+        share_process(train_env, env)
     perception.reset()
     returns, successes, frames = [], [], []
     inferred, truths, goal_distances = [], [], []
@@ -97,7 +113,7 @@ def evaluate(env: gym.Env, train_env: gym.Env, spec: EnvSpec, perception: Percep
     metrics.update(mean_metrics(goal_distances))
     if inferred:
         metrics.update(theta_correlations(spec, np.stack(inferred), np.stack(truths)))
-    return metrics
+    return Evaluation(metrics, returns, successes if "success" in info else None)
 
 
 def theta_correlations(spec: EnvSpec, inferred: np.ndarray, truths: np.ndarray

@@ -48,6 +48,36 @@ class Sink(Protocol):
     def close(self) -> None: ...
 
 
+class FanOut:
+    """Several sinks as one, in order (the first with a recording id gives it)."""
+
+    def __init__(self, sinks: list[Sink]) -> None:
+        self.sinks = sinks
+        self.recording_id = next((sink.recording_id for sink in sinks if sink.recording_id),
+                                 None)
+
+    def set_time(self, step: int, episode: int) -> None:
+        for sink in self.sinks:
+            sink.set_time(step, episode)
+
+    def log_scalars(self, values: Mapping[str, float]) -> None:
+        for sink in self.sinks:
+            sink.log_scalars(values)
+
+    def log_graph(self, graph: Mapping[str, Any]) -> None:
+        for sink in self.sinks:
+            sink.log_graph(graph)
+
+    def log_step(self, obs: np.ndarray, action: np.ndarray, percept: Percept,
+                 info: dict[str, Any]) -> None:
+        for sink in self.sinks:
+            sink.log_step(obs, action, percept, info)
+
+    def close(self) -> None:
+        for sink in self.sinks:
+            sink.close()
+
+
 SinkFactory = Callable[[Any, EnvSpec, Path, FNVAE | None, str | None], Sink | None]
 """(the run's `TrainConfig`, spec, run dir, model, the recording id to continue) → the run's
 sink, or None where its flags ask for none."""

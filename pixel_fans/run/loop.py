@@ -18,7 +18,7 @@ is the run's).
 from __future__ import annotations
 
 import warnings
-from collections.abc import Collection
+from collections.abc import Collection, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -33,8 +33,9 @@ from pixel_fans.run.checkpoint import checkpoint_paths, load_latest, save_checkp
 from pixel_fans.run.config import TrainConfig, agent_config, save_config
 from pixel_fans.run.evaluation import EvaluationStopped, evaluate, theta_vector, to_env_action
 from pixel_fans.run.interrupts import EXIT_CODES, RunInterrupted, StopRequest, stop_on_signals
-from pixel_fans.run.logger import RunLogger, SinkFactory
+from pixel_fans.run.logger import FanOut, RunLogger, SinkFactory
 from pixel_fans.run.progress import GoalDistances, PhaseProgress
+from pixel_fans.run.provenance import record_provenance
 from pixel_fans.run.restore import load_config, misfit_error, set_threads
 from pixel_fans.run.setup import (
     check_rendering,
@@ -45,6 +46,7 @@ from pixel_fans.run.setup import (
     resolve_device,
     resolve_pixels,
 )
+from pixel_fans.run.tensorboard import TensorBoardSink
 from pixel_fans.seeding import derive_seed, seed_everything
 
 RELABELS = 10
@@ -345,7 +347,7 @@ class Trainer:
             metrics = evaluate(self.eval_env, self.env, self.spec, self.eval_perception,
                                lambda percept, theta: self.agent.act(percept, theta, True),
                                config.eval_episodes, video, progress.advance,
-                               (lambda: bool(stop)) if stop is not None else None)
+                               (lambda: bool(stop)) if stop is not None else None).metrics
         except EvaluationStopped:
             self.next_eval = due
             return False
@@ -428,11 +430,13 @@ def restore_trainer(run_dir: Path, device: str = "auto") -> tuple[Trainer, Path]
 
 def run(config: TrainConfig, *, stop_after: int | None = None,
         resume_overrides: Collection[str] = (),
-        sink_factory: SinkFactory | None = None) -> dict[str, float]:
+        sink_factory: SinkFactory | None = None,
+        command: Sequence[str] | None = None) -> dict[str, float]:
     """Train as `config` says; returns the final summary (also printed and logged).
 
     sink_factory: builds the run's recorder beside metrics.jsonl (`pixel_fans.train.run` passes
     the Rerun one; None: metrics.jsonl alone).
+    command: the command line that started it, for RUN_DIR/provenance.jsonl.
     stop_after: stop cleanly at the first episode end after this many policy steps, with a
     checkpoint (for resume tests), as if the run had been interrupted there.
     resume_overrides: with `config.resume`, the fields (of `RESUME_OVERRIDES`) taken from
@@ -460,9 +464,15 @@ def run(config: TrainConfig, *, stop_after: int | None = None,
         else:
             run_dir.mkdir(parents=True, exist_ok=True)
             save_config(config, run_dir)
-        sink = sink_factory(config, trainer.spec, run_dir, trainer.model,
-                            state.get("recording_id") if state else None) if sink_factory else None
-        trainer.logger = RunLogger(run_dir, config.total_steps, sink)
+        record_provenance(run_dir, command, resumed=resuming)
+        sinks = [sink_factory(config, trainer.spec, run_dir, trainer.model,
+                              state.get("recording_id") if state else None)
+                 if sink_factory else None,
+                 TensorBoardSink(run_dir) if config.tensorboard else None]
+        present = [sink for sink in sinks if sink is not None]
+        trainer.logger = RunLogger(run_dir, config.total_steps,
+                                   FanOut(present) if len(present) > 1 else next(iter(present),
+                                                                                 None))
         options = f" [{config.task_options}]" if config.task_options else ""
         print(f"pixel_fans: {config.task}{options} "
               f"({'pixels' if trainer.spec.pixels else 'symbolic'}), "

@@ -33,6 +33,8 @@ from pixel_fans.envs.rendering import RenderingUnavailable, probe_offscreen
 from pixel_fans.envs.spec import EnvSpec
 from pixel_fans.run.checkpoint import checkpoint_paths
 from pixel_fans.run.config import TrainConfig
+from pixel_fans.run.tensorboard import TensorBoardUnavailable
+from pixel_fans.run.tensorboard import check_available as check_tensorboard
 from pixel_fans.seeding import derive_seed
 
 
@@ -74,7 +76,12 @@ def make_run_env(config: TrainConfig, role: str) -> tuple[gym.Env, EnvSpec]:
 
 
 def check_values(config: TrainConfig, pixels: bool) -> None:
-    """Budgets, sizes and counts that cannot work."""
+    """Budgets, sizes and counts that cannot work, and sinks that cannot be written."""
+    if config.tensorboard:
+        try:
+            check_tensorboard()
+        except TensorBoardUnavailable as error:
+            raise UsageError(str(error)) from error
     positive = ["total_steps", "init_episodes", "init_updates", "sequence_length", "model_batch",
                 "sac_batch", "replay_size", "latent_dim", "theta_s_dim", "theta_r_dim",
                 "eval_episodes", "checkpoint_every", "keep_checkpoints", "log_every",
