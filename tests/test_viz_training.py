@@ -65,7 +65,7 @@ class Rows:
 
 
 def expected_rows(config: TrainConfig, length: int) -> dict[str, Rows]:
-    """What the trainer's schedule (trainer.py) logs, derived from the config alone.
+    """What the training loop's schedule (run/loop.py) logs, derived from the config alone.
 
     Policy step p (1-based) is global step init + p, in episode init_episodes + (p-1)//length
     while it runs and init_episodes + p//length once it ended. Views every rerun_every steps;
