@@ -19,7 +19,7 @@ from rerun.chunk import RrdReader
 from pixel_fans.envs import make_env
 from pixel_fans.viz import RerunRecorder, format_summary, summarize
 from pixel_fans.viz.__main__ import main as viz_main
-from pixel_fans.viz.graph import COLOURS
+from pixel_fans.viz.graph import COLOURS, causal_graph, parse_masks
 from pixel_fans.viz.screenshot import free_port
 from pixel_fans.viz.sinks import viewer_url
 
@@ -135,6 +135,33 @@ def test_every_entity_has_its_rows_on_step_and_episode(sawyer_run: tuple[Path, d
     assert summary.entity("theta/s/inferred_0").static_rows == 1  # its series name and colour
     text = format_summary(summary)
     assert "/frames/main/observation" in text and f"step {run['first']}..{last}" in text
+
+
+def test_a_pixel_models_graph_shows_s_min_and_its_parents_and_counts_the_rest() -> None:
+    latents = [f"z{i}" for i in range(40)]
+    s_to_s = np.eye(40, dtype=int)
+    s_to_s[0, 5] = s_to_s[1, 7] = s_to_s[9, 30] = 1  # z5 → z0, z7 → z1 (s^min's parents)
+    s_to_r = np.zeros((1, 40), dtype=int)
+    s_to_r[0, [0, 1]] = 1
+
+    def mask(rows: list[str], cols: list[str], values: np.ndarray) -> dict:
+        return {"rows": rows, "cols": cols, "values": values.tolist(), "probs": values.tolist()}
+
+    graph = {"masks": {"s->s": mask(latents, latents, s_to_s),
+                       "a->s": mask(latents, ["a0"], np.ones((40, 1), dtype=int)),
+                       "s->r": mask(["r"], latents, s_to_r),
+                       "s->o": mask(["o"], latents, np.ones((1, 40), dtype=int))},
+             "s_min": ["z0", "z1"], "theta_min": []}
+    drawn = causal_graph(parse_masks(graph), graph["s_min"], graph["theta_min"])
+    states = [node for node in drawn.node_ids if node.startswith("s:")]
+    assert states == ["s:z0", "s:z1", "s:z5", "s:z7", "s:others"]
+    assert drawn.labels[drawn.node_ids.index("s:others")] == "36 other states"
+    assert ("s:z5", "s:z0") in drawn.edges and ("s:z0", "r:r") in drawn.edges
+    assert ("a:a0", "s:others") in drawn.edges and ("s:others", "o:o") in drawn.edges
+    assert ("s:others", "s:others") not in drawn.edges
+    assert len(drawn.edges) == len(set(drawn.edges))
+    whole = causal_graph(parse_masks(graph), graph["s_min"], [], max_states=40)
+    assert len([node for node in whole.node_ids if node.startswith("s:")]) == 40
 
 
 def test_graph_edges_and_highlights_follow_the_masks(sawyer_run: tuple[Path, dict]) -> None:

@@ -69,7 +69,8 @@ def expected_rows(config: TrainConfig, length: int) -> dict[str, Rows]:
 
     Policy step p (1-based) is global step init + p, in episode init_episodes + (p-1)//length
     while it runs and init_episodes + p//length once it ended. Views every rerun_every steps;
-    losses, SAC and steps/s every log_every steps; episode scalars at each episode end;
+    losses, SAC and steps/s every log_every steps; episode scalars at each episode end; θ with
+    the views and at each episode's last step;
     evaluations at the first episode end at or past each eval_every (all of total_steps when 0),
     and at the end unless the last episode end just had one.
     """
@@ -94,9 +95,10 @@ def expected_rows(config: TrainConfig, length: int) -> dict[str, Rows]:
         evaluations.append(total)  # the final evaluation, unless the last episode end had one
     eval_points = [ended(p) for p in evaluations]
     updates = config.init_updates // max(config.init_updates // 5, 1)
+    views = [running(p) for p in range(config.rerun_every, total + 1, config.rerun_every)]
     return {
-        "views": Rows.at([running(p) for p in range(config.rerun_every, total + 1,
-                                                    config.rerun_every)]),
+        "views": Rows.at(views),
+        "theta": Rows.at(views + [running(p) for p in ends]),
         "logs": Rows.at([running(p) for p in logs]),
         "episodes": Rows.at([ended(p) for p in ends]),
         "eval": Rows.at(eval_points),
@@ -160,10 +162,12 @@ def test_training_recording_holds_every_entity_at_the_configured_rows(trained: T
     summary = summarize(rrd)  # rerun.chunk.RrdReader underneath
     assert summary.blueprints == 1
     want = expected_rows(config, spec.episode_length)
-    per_view = FRAMES + POSITIONS + trained.theta_entities()
-    assert {f"theta/r/true_{n}" for n in ("goal_x", "goal_y", "goal_z")} <= set(per_view)
-    for entity in per_view:
+    assert {f"theta/r/true_{n}" for n in ("goal_x", "goal_y", "goal_z")} <= set(
+        trained.theta_entities())
+    for entity in FRAMES + POSITIONS:
         check_entity(summary, entity, want["views"])
+    for entity in trained.theta_entities():
+        check_entity(summary, entity, want["theta"])
     for entity in FRAMES:
         assert image_sizes(rrd, entity) == {(config.image_size, config.image_size)}, entity
     logged = {key for line in (run_dir / "metrics.jsonl").read_text().splitlines()

@@ -45,6 +45,9 @@ class Sink(Protocol):
                  info: dict[str, Any]) -> None:
         """The step's pictures and θ: o_t, its reconstruction, the prediction of o_{t+1}."""
 
+    def log_theta(self, percept: Percept, info: dict[str, Any]) -> None:
+        """The inferred θ of a percept against the true factors (`info["theta"]`)."""
+
     def close(self) -> None: ...
 
 
@@ -72,6 +75,10 @@ class FanOut:
                  info: dict[str, Any]) -> None:
         for sink in self.sinks:
             sink.log_step(obs, action, percept, info)
+
+    def log_theta(self, percept: Percept, info: dict[str, Any]) -> None:
+        for sink in self.sinks:
+            sink.log_theta(percept, info)
 
     def close(self) -> None:
         for sink in self.sinks:
@@ -128,6 +135,13 @@ class RunLogger:
         if self.sink is not None:
             self.sink.set_time(step, episode)
             self.sink.log_step(obs, action, percept, info)
+
+    def log_theta(self, step: int, episode: int, percept: Percept,
+                  info: dict[str, Any]) -> None:
+        """The inferred θ against the truth (`Sink.log_theta`), to the sink."""
+        if self.sink is not None:
+            self.sink.set_time(step, episode)
+            self.sink.log_theta(percept, info)
 
     @property
     def recording_id(self) -> str | None:

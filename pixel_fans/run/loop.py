@@ -33,11 +33,13 @@ from pixel_fans.run.checkpoint import checkpoint_paths, load_latest, save_checkp
 from pixel_fans.run.config import TrainConfig, agent_config, save_config
 from pixel_fans.run.evaluation import EvaluationStopped, evaluate, theta_vector, to_env_action
 from pixel_fans.run.interrupts import EXIT_CODES, RunInterrupted, StopRequest, stop_on_signals
+from pixel_fans.run.lock import RunFolderBusy, RunFolderLock
 from pixel_fans.run.logger import FanOut, RunLogger, SinkFactory
 from pixel_fans.run.progress import GoalDistances, PhaseProgress
 from pixel_fans.run.provenance import record_provenance
 from pixel_fans.run.restore import load_config, misfit_error, set_threads
 from pixel_fans.run.setup import (
+    UsageError,
     check_rendering,
     check_resume_budget,
     check_values,
@@ -279,6 +281,8 @@ class Trainer:
                 self._log(dict(self.latest))
                 assert self.logger is not None
                 self.logger.progress(self.policy_steps, "train")
+            if done and self.logger is not None:  # θ against the truth at every episode's end
+                self.logger.log_theta(self.step, self.episodes, percept, info)
             obs, info, percept, change = next_obs, next_info, next_percept, next_change
             first = False
             if done:
@@ -450,8 +454,16 @@ def run(config: TrainConfig, *, stop_after: int | None = None,
         torch.set_num_threads(config.threads)
     seed_everything(config.seed)
     trainer = Trainer(config, run_dir, device)
+    lock: RunFolderLock | None = None
     try:
         check_rendering(trainer.spec)
+        try:  # taken before anything is written, and the folder checked again under it
+            lock = RunFolderLock(run_dir)
+        except (RunFolderBusy, OSError) as error:
+            raise UsageError(str(error)) from error
+        if not resuming and checkpoint_paths(run_dir):
+            raise UsageError(f"{run_dir} already holds a run; continue it with --resume "
+                             f"{run_dir} or pick another --run-dir")
         state = None
         if resuming:
             state, path = load_latest(run_dir)
@@ -462,7 +474,6 @@ def run(config: TrainConfig, *, stop_after: int | None = None,
                 warnings.warn(f"{path.name} was written mid-episode: that episode restarts",
                               stacklevel=2)
         else:
-            run_dir.mkdir(parents=True, exist_ok=True)
             save_config(config, run_dir)
         record_provenance(run_dir, command, resumed=resuming)
         sinks = [sink_factory(config, trainer.spec, run_dir, trainer.model,
@@ -507,6 +518,8 @@ def run(config: TrainConfig, *, stop_after: int | None = None,
             return summary
     finally:
         trainer.close()
+        if lock is not None:
+            lock.release()
 
 
 __all__ = ["RunInterrupted", "Trainer", "TrainingDiverged", "run"]

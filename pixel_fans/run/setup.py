@@ -33,6 +33,7 @@ from pixel_fans.envs.rendering import RenderingUnavailable, probe_offscreen
 from pixel_fans.envs.spec import EnvSpec
 from pixel_fans.run.checkpoint import checkpoint_paths
 from pixel_fans.run.config import TrainConfig
+from pixel_fans.run.lock import RunFolderBusy, check_not_busy
 from pixel_fans.run.tensorboard import TensorBoardUnavailable
 from pixel_fans.run.tensorboard import check_available as check_tensorboard
 from pixel_fans.seeding import derive_seed
@@ -170,6 +171,7 @@ def prepare_run(config: TrainConfig, overrides: Collection[str] = ()
         raise ValueError(f"a resumed run cannot override {unknown}")
     if config.resume:
         run_dir = Path(config.resume)
+        _check_not_busy(run_dir)
         saved = run_dir / "config.json"
         if not saved.is_file() or not checkpoint_paths(run_dir):
             raise UsageError(f"--resume {run_dir}: no run there (it needs config.json and "
@@ -184,11 +186,19 @@ def prepare_run(config: TrainConfig, overrides: Collection[str] = ()
         return resumed, run_dir, True
     run_dir = Path(config.run_dir or os.path.join(
         "runs", f"{config.task.replace(':', '_')}-{config.method}-{config.seed}"))
+    _check_not_busy(run_dir)
     if checkpoint_paths(run_dir):
         raise UsageError(f"{run_dir} already holds a run; continue it with --resume {run_dir} "
                          "or pick another --run-dir")
     check_writable(run_dir)
     return dataclasses.replace(config, run_dir=str(run_dir)), run_dir, False
+
+
+def _check_not_busy(run_dir: Path) -> None:
+    try:
+        check_not_busy(run_dir)
+    except (RunFolderBusy, OSError) as error:
+        raise UsageError(str(error)) from error
 
 
 def check_resume_budget(config: TrainConfig, run_dir: Path, state: Mapping[str, Any]) -> None:

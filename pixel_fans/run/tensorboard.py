@@ -61,5 +61,8 @@ class TensorBoardSink:
                  info: dict[str, Any]) -> None:
         """Nothing: frames and θ views are Rerun's."""
 
+    def log_theta(self, percept: Percept, info: dict[str, Any]) -> None:
+        """Nothing: θ against the truth is Rerun's view."""
+
     def close(self) -> None:
         self.writer.close()

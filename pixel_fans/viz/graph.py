@@ -32,6 +32,11 @@ COLOURS: dict[str, tuple[int, int, int]] = {
 }
 """RGB per node group; `s_min` / `theta_min` replace the group colour of highlighted nodes."""
 
+MAX_SHOWN_STATES = 12
+"""Above this many states (a pixel model's 40 latents) the graph shows s^min and its parents
+only, the other states merged into one node that says how many they are."""
+OTHERS = "others"
+
 _FONT, _SCALE, _BACKGROUND, _TEXT = cv2.FONT_HERSHEY_SIMPLEX, 0.4, (24, 24, 28), (225, 225, 225)
 
 
@@ -172,8 +177,12 @@ class CausalGraph:
 
 
 def causal_graph(masks: Sequence[Mask], s_min: Sequence[str], theta_min: Sequence[str],
-                 spacing: float = 80.0) -> CausalGraph:
+                 spacing: float = 80.0, max_states: int = MAX_SHOWN_STATES) -> CausalGraph:
     """Nodes `group:name` for every row and column, edges where `values` is 1.
+
+    With more than `max_states` states and a non-empty s^min, only s^min and the states with an
+    s→s edge into it are drawn; the rest become one node `s:others` labelled with their number,
+    their edges redirected to it (and dropped between two of them).
 
     θ^r reaches the reward fully connected (appendix B.3), so each θ^r node gets an edge to r.
     Self-edges (s_i,t−1 → s_i,t) stay as loops. Layout: the states on a circle (so that s→s edges
@@ -197,6 +206,9 @@ def causal_graph(masks: Sequence[Mask], s_min: Sequence[str], theta_min: Sequenc
     if "theta_r" in groups:
         reward = node("r", "r")
         edges += [(f"theta_r:{name}", reward) for name in groups["theta_r"]]
+    labels_of: dict[str, str] = {}
+    if len(groups.get("s", [])) > max_states and s_min:
+        edges = _collapse_states(groups, edges, masks, s_min, labels_of)
     highlighted = {("s", name) for name in s_min}
     highlighted |= {(g, name) for g in ("theta_s", "theta_r") for name in theta_min}
     positions = _layout(groups, spacing)
@@ -204,13 +216,33 @@ def causal_graph(masks: Sequence[Mask], s_min: Sequence[str], theta_min: Sequenc
     for group, names in groups.items():
         for name in names:
             ids.append(f"{group}:{name}")
-            labels.append(name)
+            labels.append(labels_of.get(f"{group}:{name}", name))
             points.append(positions[(group, name)])
             if (group, name) in highlighted:
                 colours.append(COLOURS["s_min" if group == "s" else "theta_min"])
             else:
                 colours.append(COLOURS.get(group, COLOURS["o"]))
     return CausalGraph(ids, labels, colours, points, edges)
+
+
+def _collapse_states(groups: dict[str, list[str]], edges: list[tuple[str, str]],
+                     masks: Sequence[Mask], s_min: Sequence[str],
+                     labels_of: dict[str, str]) -> list[tuple[str, str]]:
+    """Keep s^min and its s→s parents in `groups["s"]`, merge the rest into `s:others`."""
+    kept = set(s_min)
+    for mask in masks:
+        if mask.parent_group == mask.child_group == "s":
+            for i, j in zip(*np.nonzero(mask.values > 0.5), strict=True):
+                if mask.rows[i] in s_min:
+                    kept.add(mask.cols[j])
+    hidden = {f"s:{name}" for name in groups["s"] if name not in kept}
+    if not hidden:
+        return edges
+    groups["s"] = [name for name in groups["s"] if name in kept] + [OTHERS]
+    merged = f"s:{OTHERS}"
+    labels_of[merged] = f"{len(hidden)} other states"
+    redirected = [(merged if a in hidden else a, merged if b in hidden else b) for a, b in edges]
+    return list(dict.fromkeys(edge for edge in redirected if edge != (merged, merged)))
 
 
 def _layout(groups: Mapping[str, Sequence[str]], spacing: float) -> dict[tuple[str, str],

@@ -62,6 +62,10 @@ class RerunSink:
                  info: dict[str, Any]) -> None:
         log_step_views(self.recorder, self.model, self.spec, obs, action, percept, info)
 
+    def log_theta(self, percept: Percept, info: dict[str, Any]) -> None:
+        if percept.theta_s is not None and percept.theta_r is not None:
+            self.recorder.log_theta(percept.theta_s, percept.theta_r, info.get("theta", {}))
+
     def close(self) -> None:
         self.recorder.close()
 
