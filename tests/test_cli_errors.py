@@ -9,6 +9,7 @@ too much to pay for every case.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import subprocess
 import sys
@@ -19,6 +20,8 @@ from pathlib import Path
 import pytest
 import torch
 
+from pixel_fans.run.cli import parse_config
+from pixel_fans.run.config import TrainConfig
 from pixel_fans.train import main
 
 SYMBOLIC = "synthetic_fnmdp"
@@ -148,3 +151,16 @@ def test_main_reports_bad_input_as_one_line_and_exit_2(
         code = exit_.code  # type: ignore[assignment]
     captured = capsys.readouterr()
     _check(name, Outcome(int(code), captured.out, captured.err, workdir))
+
+
+def test_help_lists_every_config_field_without_double_negations(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as done:
+        main(["--help"])
+    assert done.value.code == 0
+    text = capsys.readouterr().out
+    assert "--no-no-" not in text
+    for field in dataclasses.fields(TrainConfig):
+        assert "--" + field.name.replace("_", "-") in text, field.name
+    assert parse_config(["--no-masks", "--no-rerun"]).no_masks is True
+    assert parse_config([]).no_masks is False

@@ -67,22 +67,11 @@ def _parse_bool(text: str) -> bool:
     raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
 
 
-class BooleanFlag(argparse.BooleanOptionalAction):
-    """`--flag` sets True and `--no-flag` False, also for fields named `no_*`.
-
-    argparse's own action reads every option that starts with `--no-` as False, so for a field
-    `no_masks` it made `--no-masks` mean False (masks on) and `--no-rerun` keep the recording.
-    """
-
-    def __call__(self, parser: argparse.ArgumentParser, namespace: argparse.Namespace,
-                 values: Any, option_string: str | None = None) -> None:
-        if option_string in self.option_strings:
-            setattr(namespace, self.dest, option_string == self.option_strings[0])
-
-
 def add_dataclass_arguments(parser: argparse.ArgumentParser, cls: type,
                             defaults: Mapping[str, Any], skip: Sequence[str] = ()) -> None:
-    """One flag per field of `cls` (booleans get `--flag` / `--no-flag`)."""
+    """One flag per field of `cls`: booleans get `--flag` / `--no-flag`, except the switches
+    named `no_*` (`--no-masks`, `--no-rerun`), which get their one flag (`--no-no-masks` would
+    be a double negation, and argparse's own action reads any `--no-` option as False)."""
     docs = field_docs(cls)
     hints = typing.get_type_hints(cls)
     for field in dataclasses.fields(cls):
@@ -90,9 +79,13 @@ def add_dataclass_arguments(parser: argparse.ArgumentParser, cls: type,
             continue
         kind, optional = _base_type(hints[field.name])
         help_text = f"{docs.get(field.name, '')} (default: {defaults[field.name]})"
+        if kind is bool and field.name.startswith("no_"):
+            parser.add_argument(_flag(field.name), dest=field.name, action="store_const",
+                                const=True, default=defaults[field.name], help=help_text)
+            continue
         if kind is bool:
             parser.add_argument(_flag(field.name), dest=field.name,
-                                action=BooleanFlag,
+                                action=argparse.BooleanOptionalAction,
                                 default=defaults[field.name], help=help_text)
             continue
         choices = typing.get_args(kind) if typing.get_origin(kind) is typing.Literal else None
