@@ -1,5 +1,5 @@
 """Two small gymnasium envs that fail the way real simulators and sensors do, for
-tests/test_robustness.py; imported by the trainer with `--env-module robustness_envs`.
+tests/run/test_robustness.py; imported by the trainer with `--env-module robustness_envs`.
 
 - `RobustnessTest/StiffSpring-v0`: a mass on a spring integrated with explicit Euler. The spring
   is soft in most episodes, but every third one it is so stiff (dt·√k ≈ 5e28) that the amplitude

@@ -4,7 +4,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from run_helpers import debug_run
 
 from pixel_fans.bench.replay_theta import main, replay_correlations
 from pixel_fans.run.checkpoint import load_latest
@@ -12,10 +11,8 @@ from pixel_fans.run.restore import RunDirError
 
 
 def test_replay_theta_scores_fans_runs_and_refuses_the_rest(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    runs = tmp_path / "runs"
-    for method in ("fans", "sac"):
-        debug_run(runs, method)
+        cheetah_runs: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    runs = cheetah_runs
     capsys.readouterr()  # the training runs' own output
 
     scores = replay_correlations(runs / "cheetah-fans", bins=3)

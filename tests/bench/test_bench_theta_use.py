@@ -4,7 +4,6 @@ import math
 from pathlib import Path
 
 import pytest
-from run_helpers import debug_run
 
 from pixel_fans.bench.theta_use import main, theta_use
 from pixel_fans.run.loop import restore_trainer
@@ -12,10 +11,8 @@ from pixel_fans.run.restore import RunDirError
 
 
 def test_theta_use_measures_fans_and_oracle_policies_and_refuses_sac(
-        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    runs = tmp_path / "runs"
-    for method in ("fans", "oracle", "sac"):
-        debug_run(runs, method)
+        cheetah_runs: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    runs = cheetah_runs
     capsys.readouterr()  # the training runs' own output
 
     for method in ("fans", "oracle"):

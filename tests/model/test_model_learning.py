@@ -3,8 +3,8 @@
 The process (generated here, not an env): 4 state dims, 2 actions, s' = A s + B a + c θ^s + ε with a
 sparse A, B and c (θ^s reaches s1 only), r = s1 + 0.5 a0 + θ^r + ε; θ^s = sin(0.5 i) and
 θ^r = sin(0.2 i + 1) change across episodes i. Sequences span two episodes, so the CF dynamics
-sees θ change. Run with `pytest -m slow tests/test_model_learning.py` (about 3 CPU minutes on an
-idle 2-core machine).
+sees θ change. Run with `pytest -m slow tests/model/test_model_learning.py` (about 3 CPU minutes
+on an idle 2-core machine).
 """
 
 from __future__ import annotations

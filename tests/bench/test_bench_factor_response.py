@@ -3,16 +3,13 @@
 from pathlib import Path
 
 import pytest
-from run_helpers import debug_run
 
 from pixel_fans.bench.factor_response import factor_response, main
 
 
-def test_held_wind_reaches_every_method(tmp_path: Path, capsys: pytest.CaptureFixture[str]
-                                        ) -> None:
-    runs = tmp_path / "runs"
-    for method in ("fans", "oracle"):
-        debug_run(runs, method)
+def test_held_wind_reaches_every_method(cheetah_runs: Path, tmp_path: Path,
+                                        capsys: pytest.CaptureFixture[str]) -> None:
+    runs = cheetah_runs
     capsys.readouterr()  # the training runs' own output
     response = factor_response(runs / "cheetah-oracle", "wind", [0.0, 40.0], episodes=1,
                                info_key="x_velocity")
@@ -23,7 +20,8 @@ def test_held_wind_reaches_every_method(tmp_path: Path, capsys: pytest.CaptureFi
                  "--info", "x_velocity", "--from-step", "25"]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines[0] == "return / x_velocity, per held value"
-    assert [line.split()[0] for line in lines[2:]] == ["cheetah-fans", "cheetah-oracle"]
+    assert [line.split()[0] for line in lines[2:]] == ["cheetah-fans", "cheetah-oracle",
+                                                      "cheetah-sac"]
     assert len(lines[2].split()) == 1 + 2 * 3  # run, then "return / speed" per value
 
     told = [factor_response(runs / "cheetah-oracle", "wind", [40.0], episodes=1, told=value)
