@@ -3,9 +3,13 @@
 1. Model initialisation: `init_episodes` random episodes; the FN-VAE learns on them for
    `init_updates` updates with the masks free (updateG on), then the masks are fixed and s^min,
    θ^min read from the learned graph (written as graph.json).
-2. Policy learning, `total_steps` env steps: each step the policy acts on its inputs
-   (`features.py`), the step goes into replay with the θ the agent used, the FN-VAE takes an
-   update with the masks fixed every `model_every` steps, and SAC takes one update.
+2. Policy learning, `total_steps` env steps: each step the agent (`agent/fans.py`) acts on its
+   policy inputs (`agent/inputs.py`), the step goes into replay with the θ the agent used, the
+   FN-VAE takes an update with the masks fixed every `model_every` steps, and SAC takes one.
+
+The loop owns the envs, the replay, the clocks (checkpoints, evaluations, logging) and the
+logger; the agent owns every learned part. A signal is honoured within a step or a model update
+in every phase (`initialise`, `learn`, evaluation).
 
 Checkpoints are written at the first episode end after every `checkpoint_every` policy steps (so a
 resumed run continues exactly where an uninterrupted one would be) and at exit, also on SIGINT /
@@ -80,7 +84,7 @@ class Trainer:
         self.env, self.spec = make_run_env(config, "env")
         self.eval_env, _ = make_run_env(config, "eval")
         self.agent = Agent(self.spec, agent_config(config), device, config.seed)
-        self.model = self.agent.model
+        self.model = self.agent.model  # the agent's FN-VAE (None without one), read throughout
         self.replay = self.agent.replay_buffer(config.replay_size)
         self.eval_perception = self.agent.new_perception()
         self.rng = np.random.default_rng(derive_seed(config.seed, "trainer"))
