@@ -139,10 +139,10 @@ class MujocoCamera:
     """One env's off-screen camera on a MuJoCo model: uint8 (H, W, 3) frames.
 
     `fast` turns off shadows, reflections and multisampling, which dominate the cost of software
-    GL (ENVIRONMENT.md: 10-12 → 110-150 renders/s on Meta-World at 64 px); `fast=False` keeps the
-    model's own look. `flip` rotates the picture by 180° for cameras mounted upside down
-    (Meta-World's corner cameras). `scene_option` picks what is drawn (robosuite hides its
-    collision geoms, group 0, this way).
+    GL (on the 2-core development machine: 10-12 → 110-150 renders/s on Meta-World at 64 px);
+    `fast=False` keeps the model's own look. `flip` rotates the picture by 180° for cameras
+    mounted upside down (Meta-World's corner cameras). `scene_option` picks what is drawn
+    (robosuite hides its collision geoms, group 0, this way).
     """
 
     def __init__(

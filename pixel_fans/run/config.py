@@ -133,8 +133,7 @@ class TrainConfig:
     """auto: CUDA when there is one, else the CPU."""
     threads: int = 1
     """torch CPU threads (0: torch's default). One avoids oversubscribing the cores that the
-    simulator and software renderer also use: measured 10 ms vs 690 ms per SAC update on 2 busy
-    cores."""
+    simulator and software renderer also use (docs/implementation.md)."""
     run_dir: str | None = None
     """Where the run writes config, metrics, checkpoints, graph and recording (default:
     runs/TASK-METHOD-SEED)."""

@@ -1,9 +1,10 @@
 """Pictures of a recording taken in the real Rerun viewer, headless (papers, READMEs, CI artefacts).
 
-The recipe measured here (ENVIRONMENT.md): run the native viewer binary that ships inside the
-`rerun_cli` package (the `rerun` on PATH is a Python wrapper whose child outlives a kill) with
-`--headless` on a free local port, drive it with `rerun.experimental.ViewerClient`: poll until the
-file has loaded, set the time cursor paused, take the screenshot. It renders on the CPU through
+The recipe, as it works on the 2-core development machine: run the native viewer binary that
+ships inside the `rerun_cli` package (the `rerun` on PATH is a Python wrapper whose child
+outlives a kill) with `--headless` on a free local port, drive it with
+`rerun.experimental.ViewerClient`: poll until the file has loaded, set the time cursor paused,
+take the screenshot. It renders on the CPU through
 Mesa's Vulkan driver (`mesa-vulkan-drivers`; without Vulkan the viewer panics "Failed to get
 render context"). `--screenshot-to` alone fires before the data has loaded, so it is not used.
 
