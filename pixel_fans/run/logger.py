@@ -85,6 +85,12 @@ class FanOut:
             sink.close()
 
 
+def combined(sinks: list[Sink | None]) -> Sink | None:
+    """The given sinks as one: None when there are none, the sink itself when one."""
+    present = [sink for sink in sinks if sink is not None]
+    return FanOut(present) if len(present) > 1 else next(iter(present), None)
+
+
 SinkFactory = Callable[[Any, EnvSpec, Path, FNVAE | None, str | None], Sink | None]
 """(the run's `TrainConfig`, spec, run dir, model, the recording id to continue) → the run's
 sink, or None where its flags ask for none."""

@@ -38,7 +38,7 @@ from pixel_fans.run.config import TrainConfig, agent_config, save_config
 from pixel_fans.run.evaluation import EvaluationStopped, evaluate, theta_vector, to_env_action
 from pixel_fans.run.interrupts import EXIT_CODES, RunInterrupted, StopRequest, stop_on_signals
 from pixel_fans.run.lock import RunFolderBusy, RunFolderLock
-from pixel_fans.run.logger import FanOut, RunLogger, SinkFactory
+from pixel_fans.run.logger import RunLogger, SinkFactory, combined
 from pixel_fans.run.progress import GoalDistances, PhaseProgress
 from pixel_fans.run.provenance import record_provenance
 from pixel_fans.run.restore import load_config, misfit_error, set_threads
@@ -484,10 +484,7 @@ def run(config: TrainConfig, *, stop_after: int | None = None,
                               state.get("recording_id") if state else None)
                  if sink_factory else None,
                  TensorBoardSink(run_dir) if config.tensorboard else None]
-        present = [sink for sink in sinks if sink is not None]
-        trainer.logger = RunLogger(run_dir, config.total_steps,
-                                   FanOut(present) if len(present) > 1 else next(iter(present),
-                                                                                 None))
+        trainer.logger = RunLogger(run_dir, config.total_steps, combined(sinks))
         options = f" [{config.task_options}]" if config.task_options else ""
         print(f"pixel_fans: {config.task}{options} "
               f"({'pixels' if trainer.spec.pixels else 'symbolic'}), "

@@ -18,6 +18,7 @@ from pixel_fans.plot import main as plot_main
 from pixel_fans.run.provenance import read_provenance
 from pixel_fans.train import main as train_main
 from pixel_fans.train import run
+from pixel_fans.viz import summarize
 
 TASK = "half_cheetah_wind_aep"
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -25,11 +26,11 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """Two debug runs of the symbolic wind task: FANS-RL (by the command line, with
-    --tensorboard) and SAC (by `run()`)."""
+    """Two debug runs of the symbolic wind task: FANS-RL (by the command line, recorded in Rerun
+    and TensorBoard both) and SAC (by `run()`, no recording)."""
     root = tmp_path_factory.mktemp("runs")
-    assert train_main(["--preset", "debug", "--task", TASK, "--symbolic", "--no-rerun",
-                       "--tensorboard", "--run-dir", str(root / "fans")]) == 0
+    assert train_main(["--preset", "debug", "--task", TASK, "--symbolic", "--tensorboard",
+                       "--run-dir", str(root / "fans")]) == 0
     run(debug_config(root, "sac", task=TASK, pixels=False, method="sac"))
     return root
 
@@ -113,3 +114,4 @@ def test_the_tensorboard_sink_holds_the_metric_rows(runs: Path) -> None:
     logged = [row["eval/return"] for row in rows if "eval/return" in row]
     assert [event.value for event in events.Scalars("eval/return")] == pytest.approx(logged)
     assert not (runs / "sac" / "tensorboard").exists()
+    assert "/eval/return" in summarize(runs / "fans" / "recording.rrd").entities  # both sinks
