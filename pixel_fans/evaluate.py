@@ -13,7 +13,6 @@ stderr and exits with 2.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
 from collections.abc import Sequence
@@ -50,15 +49,15 @@ def merged_options(saved: str | None, given: str | None) -> str | None:
 def evaluate_run(run_dir: Path, episodes: int | None = None, task_options: str | None = None,
                  device: str = "auto") -> dict[str, Any]:
     """The JSON-ready result of evaluating `run_dir` (see the module docstring)."""
+    from pixel_fans.run.config import with_values
     from pixel_fans.run.evaluation import evaluate
     from pixel_fans.run.restore import load
     from pixel_fans.run.setup import make_run_env
 
     loaded = load(run_dir, device)
-    config = dataclasses.replace(loaded.config,
-                                 task_options=merged_options(loaded.config.task_options,
-                                                             task_options))
-    count = loaded.config.eval_episodes if episodes is None else episodes
+    config = with_values(loaded.config, {"env.task_options": merged_options(
+        loaded.config.env.task_options, task_options)})
+    count = loaded.config.run.eval_episodes if episodes is None else episodes
     if count < 1:
         raise ValueError(f"--episodes {count}: evaluate at least one episode")
     env, _ = make_run_env(config, "eval")
@@ -69,8 +68,8 @@ def evaluate_run(run_dir: Path, episodes: int | None = None, task_options: str |
         env.close()
     metrics = result.metrics
     summary: dict[str, Any] = {
-        "run_dir": str(run_dir), "checkpoint": str(loaded.checkpoint), "task": config.task,
-        "task_options": config.task_options, "method": config.method, "episodes": count,
+        "run_dir": str(run_dir), "checkpoint": str(loaded.checkpoint), "task": config.env.task,
+        "task_options": config.env.task_options, "method": config.method, "episodes": count,
         "returns": result.returns, "return_mean": metrics["eval/return"],
         "return_std": metrics["eval/return_std"],
         "successes": result.successes,

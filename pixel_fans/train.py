@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from pixel_fans.run.cli import USAGE_ERROR, given_fields, parse_config
-from pixel_fans.run.config import TrainConfig
+from pixel_fans.run.config import TrainConfig, flag
 
 DIVERGED = 3
 
@@ -35,12 +35,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     from pixel_fans.run.setup import RESUME_OVERRIDES
 
     overrides: set[str] = set()
-    if config.resume:
-        given = given_fields(argv) - {"resume", "preset"}
+    if config.run.resume:
+        given = given_fields(argv) - {"run.resume", "preset"}
         overrides = given & set(RESUME_OVERRIDES)
         if given - overrides:
-            flags = ", ".join(sorted("--" + name.replace("_", "-") for name in given - overrides))
-            allowed = ", ".join("--" + name.replace("_", "-") for name in RESUME_OVERRIDES)
+            flags = ", ".join(sorted(flag(path) for path in given - overrides))
+            allowed = ", ".join(flag(path) for path in RESUME_OVERRIDES)
             return _fail(f"error: {flags}: a resumed run keeps its saved config (only {allowed} "
                          "may be given with --resume); start a new run to change it",
                          USAGE_ERROR)

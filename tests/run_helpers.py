@@ -3,7 +3,14 @@
 import json
 from pathlib import Path
 
-from pixel_fans.run.config import TrainConfig, preset_defaults
+from pixel_fans.run.config import (
+    FLAT_NAMES,
+    SWITCHES,
+    TrainConfig,
+    get_path,
+    preset_config,
+    with_values,
+)
 from pixel_fans.train import run
 
 
@@ -16,9 +23,21 @@ def debug_run(folder: Path, method: str) -> Path:
 
 def debug_config(tmp_path: Path, name: str = "run", **overrides: object) -> TrainConfig:
     """The debug preset with its run dir at TMP_PATH/NAME, no recording, and `overrides`."""
-    values = preset_defaults("debug")
-    values.update({"run_dir": str(tmp_path / name), "no_rerun": True, **overrides})
-    return TrainConfig(**values)
+    return with_values(preset_config("debug"),
+                       {"run_dir": str(tmp_path / name), "no_rerun": True, **overrides})
+
+
+def write_flat_config(run_dir: Path, *drop: str) -> None:
+    """Rewrite RUN_DIR/config.json flat, as runs wrote it before the sections, without the
+    names in `drop` (as runs saved before those fields existed)."""
+    config = TrainConfig.from_json((run_dir / "config.json").read_text())
+    flat: dict[str, object] = {"preset": config.preset, "method": config.method}
+    flat.update({name: get_path(config, path) for name, path in FLAT_NAMES.items()})
+    flat.update({name: get_path(config, path) == value
+                 for name, (path, value) in SWITCHES.items()})
+    for name in drop:
+        del flat[name]
+    (run_dir / "config.json").write_text(json.dumps(flat, indent=2))
 
 
 def metrics(run_dir: Path) -> list[dict]:

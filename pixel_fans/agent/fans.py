@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 import torch
@@ -33,25 +33,44 @@ from pixel_fans.seeding import derive_seed
 AGENT_PARTS = ("model", "sac", "inputs", "perception")
 """The keys of `Agent.state_dict()` (top-level keys of a checkpoint since format 2)."""
 
+Method = Literal["fans", "sac", "oracle"]
+CriticTheta = Literal["acting", "held"]
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    """What the policy sees and what its critics train on (FANS-RL's choices beside SAC's)."""
+
+    compact: bool = True
+    """FANS-RL's policy sees s^min and θ^min (False: all of s and θ, the no-compact ablation)."""
+    input_clip: float = 10.0
+    """Clip the policy's standardised states (and the Oracle's true θ) to ±this many standard
+    deviations of the initialisation data (0: off). Random episodes span a narrow range that
+    learned gaits leave by up to 40 (a tipped-over cheetah), where critics diverged unclipped
+    (docs/paper_map.md, departure 16)."""
+    standardize_theta: bool = False
+    """Standardise FANS-RL's inferred θ for the policy as the states and the Oracle's true θ are:
+    with the mean and std of the θ the initial model infers for the initialisation episodes,
+    fixed after them, then clipped to ±input_clip (False: θ as the model gives it; departure 16)."""
+    critic_theta: CriticTheta = "acting"
+    """The inferred θ FANS-RL's critics train on: acting (the θ each step was acted on with) or
+    held (for every step, the θ inferred at the last step of its change segment, Alg. A2's θ held
+    between change points, known only in hindsight; the actor keeps the θ it acts on: an
+    asymmetric actor-critic, docs/paper_map.md, departure 19). FANS-RL only."""
+
 
 @dataclass(frozen=True)
 class AgentConfig:
     """What the agent is: its method and the settings of its parts."""
 
-    method: str
+    method: Method
     """fans (FANS-RL), sac (no θ, the same observation) or oracle (SAC given the true θ)."""
     model: FNVAEConfig
     """The FN-VAE's sizes, loss weights and mask settings (used where the agent has a model)."""
     sac: SACConfig
     """SAC's hyper-parameters."""
-    compact: bool = True
-    """FANS-RL's policy sees s^min and θ^min (False: all of s and θ, the no-compact ablation)."""
-    input_clip: float = 10.0
-    """Standardised policy inputs are clipped to ± this (0: off; `agent/inputs.py`)."""
-    standardize_theta: bool = False
-    """Standardise FANS-RL's inferred θ for the policy as the states are."""
-    critic_theta: str = "acting"
-    """acting or held: the inferred θ FANS-RL's critics train on (docs/paper_map.md, 19)."""
+    policy: PolicyConfig
+    """The policy's inputs and the θ its critics train on."""
 
     def uses_model(self, spec: EnvSpec) -> bool:
         """FANS-RL always has an FN-VAE; the baselines only on pixels, for the latent state."""
@@ -59,7 +78,7 @@ class AgentConfig:
 
     @property
     def critics_on_held_theta(self) -> bool:
-        return self.method == "fans" and self.critic_theta == "held"
+        return self.method == "fans" and self.policy.critic_theta == "held"
 
 
 class PolicyNotStarted(RuntimeError):
@@ -113,7 +132,7 @@ class Agent:
                      replay: ReplayBuffer) -> None:
         """Fit the policy inputs on the initialisation episodes' states `(N, ·)` and true θ
         `(N, ·)` (and, with `standardize_theta`, the θ `replay` holds for them) and build SAC."""
-        config, d = self.config, states.shape[1]
+        config, policy, d = self.config, self.config.policy, states.shape[1]
         state_index: tuple[int, ...] = tuple(range(d))
         theta_s_index: tuple[int, ...] = ()
         theta_r_index: tuple[int, ...] = ()
@@ -123,16 +142,16 @@ class Agent:
             graph = self.model.graph()
             theta_s_index = tuple(range(self.model.dims.theta_s_dim))
             theta_r_index = tuple(range(self.model.dims.theta_r_dim))
-            if config.compact:
+            if policy.compact:
                 state_index = tuple(graph.s_min_indices) or state_index
                 theta_s_index = tuple(graph.theta_s_min_indices)
                 theta_r_index = tuple(graph.theta_r_min_indices)
-            if config.standardize_theta:
+            if policy.standardize_theta:
                 inferred_norm = Standardizer.fit(np.concatenate(
                     [replay.stored("theta_s"), replay.stored("theta_r")], axis=1))
         self.inputs = PolicyInputs(config.method, state_index, theta_s_index, theta_r_index,
                                    Standardizer.fit(states), Standardizer.fit(truths),
-                                   config.input_clip, inferred_norm)
+                                   policy.input_clip, inferred_norm)
         self.sac = SAC(self.inputs.input_dim, self.spec.action_dim, config.sac, self.device,
                        seed=derive_seed(self.seed, "sac"))
 
@@ -191,7 +210,8 @@ class Agent:
         if self.updater is not None and self.model is not None:
             self.updater.load_state_dict(state["model"])
             self.model.freeze_graph()
-        self.inputs = PolicyInputs.from_state(state["inputs"], self.config.input_clip)
+        self.inputs = PolicyInputs.from_state(state["inputs"],
+                                               self.config.policy.input_clip)
         self.sac = SAC(self.inputs.input_dim, self.spec.action_dim, self.config.sac, self.device)
         self.sac.load_state_dict(state["sac"])
         self.perception.load_state_dict(state["perception"])

@@ -66,7 +66,8 @@ class SACConfig:
     log_std_max: float = 2.0
     """Largest log standard deviation of the Gaussian before the tanh."""
     critic_grad_clip: float = 0.0
-    """Largest global gradient norm of a critic step (0: unclipped, the paper's SAC)."""
+    """Clip each critic step to this global gradient norm (0: unclipped, the paper's SAC); 10
+    held a FANS-RL critic that diverged unclipped (docs/learning_check.md)."""
 
 
 @dataclass(frozen=True)

@@ -83,10 +83,10 @@ def factor_response(run_dir: Path, factor: str, values: list[float], episodes: i
     try:
         env = wrapped.unwrapped
         if not isinstance(env, NonStationaryEnv):
-            raise RunDirError(f"{run_dir} trained on {config.task}, which has no change "
+            raise RunDirError(f"{run_dir} trained on {config.env.task}, which has no change "
                               "factors to hold")
         if factor not in spec.theta_names:
-            raise RunDirError(f"{run_dir}: {config.task} has no factor {factor!r}; its "
+            raise RunDirError(f"{run_dir}: {config.env.task} has no factor {factor!r}; its "
                               f"factors are {', '.join(spec.theta_names)}")
         if told is not None and config.method != "oracle":
             raise RunDirError(f"{run_dir} is a {config.method} run; --told sets the "

@@ -26,6 +26,8 @@ from math import nan
 from pathlib import Path
 from typing import TypeVar
 
+from pixel_fans.run.config import TrainConfig
+
 METHODS = ("fans", "sac", "oracle")
 
 
@@ -56,7 +58,7 @@ def train_run(run_dir: Path, command: list[str], steps: int) -> tuple[float, boo
 
     Returns its final return and whether this call trained (False: a finished run was read)."""
     saved = run_dir / "config.json"
-    budget = json.loads(saved.read_text())["total_steps"] if saved.is_file() else None
+    budget = TrainConfig.from_json(saved.read_text()).run.total_steps if saved.is_file() else None
     if budget is not None and budget > steps:
         raise RuntimeError(f"{run_dir} holds a run of {budget} steps, more than the {steps} "
                            "asked for; give another --out")

@@ -91,7 +91,7 @@ def score_process(size: str, process_seed: int, argv: tuple[str, ...]) -> Proces
         config = parse_config(["--task", "generated_fnmdp", "--task-options", options,
                                "--symbolic", "--method", "fans", "--no-rerun",
                                "--run-dir", folder, *argv])
-        seed_everything(config.seed)
+        seed_everything(config.run.seed)
         trainer = Trainer(config, Path(folder), torch.device("cpu"))
         try:
             start = time.perf_counter()
@@ -111,7 +111,7 @@ def score_process(size: str, process_seed: int, argv: tuple[str, ...]) -> Proces
                 -1, spec.episode_length)
             steps = slice(0, spec.episode_length)  # o_H has no action, so no transition out
             found = ci_baseline(arrays["obs"][:, steps], arrays["action"][:, steps],
-                                arrays["reward"][:, steps], seed=config.seed,
+                                arrays["reward"][:, steps], seed=config.run.seed,
                                 segment=segments(global_step, process.change))
             last_reward = best_abs_r(arrays["theta_r"][:, 1:steps.stop],
                                      arrays["reward"][:, : steps.stop - 1])

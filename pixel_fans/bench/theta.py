@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pixel_fans.run.config import TrainConfig, preset_defaults
+from pixel_fans.run.config import TrainConfig, preset_config, with_values
 from pixel_fans.run.evaluation import pearson, theta_correlations
 from pixel_fans.run.loop import Trainer
 from pixel_fans.seeding import seed_everything
@@ -32,8 +32,8 @@ STEPS_IN_EPISODE = (0, 1, 5, 10, 25, 49)
 def fitted_theta(config: TrainConfig) -> tuple[dict[str, np.ndarray], Trainer, float]:
     """Model initialisation of `config`; the replay's θ^s, θ^r, true θ and step-in-episode arrays,
     the trainer, and the seconds it took."""
-    seed_everything(config.seed)  # as `run` does: the networks' initial weights
-    trainer = Trainer(config, Path(config.run_dir or "."), torch.device("cpu"))
+    seed_everything(config.run.seed)  # as `run` does: the networks' initial weights
+    trainer = Trainer(config, Path(config.run.run_dir or "."), torch.device("cpu"))
     try:
         start = time.perf_counter()
         trainer.initialise()
@@ -62,9 +62,10 @@ def report(config: TrainConfig, steps: tuple[int, ...]) -> dict[str, dict[str, f
         parts[f"step {k}"] = theta_correlations(spec, inferred[position == k],
                                                 truths[position == k])
     names = [f"{key}{i}" for key in ("theta_s", "theta_r") for i in range(arrays[key].shape[1])]
-    print(f"{config.task}: {config.init_episodes} random episodes, {config.init_updates} model "
-          f"updates on sequences of {config.sequence_length} (batch {config.model_batch}), seed "
-          f"{config.seed}: {seconds:.0f} s; θ^min {model.graph().to_json()['theta_min']}")
+    run = config.run
+    print(f"{config.env.task}: {run.init_episodes} random episodes, {run.init_updates} model "
+          f"updates on sequences of {run.sequence_length} (batch {run.model_batch}), seed "
+          f"{run.seed}: {seconds:.0f} s; θ^min {model.graph().to_json()['theta_min']}")
     table: dict[str, dict[str, float]] = {}
     for name in spec.theta_names:
         key = f"eval/theta_corr/{name}"
@@ -96,16 +97,14 @@ def main() -> None:
     parser.add_argument("--steps", type=int, nargs="+", default=list(STEPS_IN_EPISODE),
                         help="steps within the episode to report")
     args = parser.parse_args()
-    values = preset_defaults(args.preset)
-    for name in ("init_episodes", "init_updates", "sequence_length", "model_batch",
-                 "model_burn_in"):
-        if getattr(args, name) is not None:
-            values[name] = getattr(args, name)
+    values = {name: getattr(args, name) for name in (
+        "init_episodes", "init_updates", "sequence_length", "model_batch", "model_burn_in")
+        if getattr(args, name) is not None}
     torch.set_num_threads(1)
     with tempfile.TemporaryDirectory(prefix="pixel_fans_theta_") as folder:
         values.update(task=args.task, pixels=False, method="fans", seed=args.seed,
                       task_options=args.task_options, no_rerun=True, run_dir=folder)
-        report(TrainConfig(**values), tuple(args.steps))
+        report(with_values(preset_config(args.preset), values), tuple(args.steps))
 
 
 if __name__ == "__main__":

@@ -9,12 +9,16 @@ never mutated (config is frozen once parsed).
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Literal, get_args
 
 from pixel_fans.envs.spec import EnvSpec
 
-SMOOTHNESS_KINDS = ("plain", "ma", "ema")
-MASK_GRADIENTS = ("straight_through", "contrast", "relaxed")
-THETA_POSTERIORS = ("segment", "step")
+Smoothness = Literal["plain", "ma", "ema"]
+MaskGradient = Literal["straight_through", "contrast", "relaxed"]
+ThetaPosterior = Literal["segment", "step"]
+SMOOTHNESS_KINDS: tuple[str, ...] = get_args(Smoothness)
+MASK_GRADIENTS: tuple[str, ...] = get_args(MaskGradient)
+THETA_POSTERIORS: tuple[str, ...] = get_args(ThetaPosterior)
 
 
 @dataclass(frozen=True)
@@ -45,7 +49,7 @@ class FNVAEConfig:
     """Width of the 2-layer reward decoders and one-step predictors (D.4: 512)."""
     mixed_theta_encoder: bool = False
     """One CF inference network for θ^s and θ^r together (the C.5 ablation)."""
-    theta_posterior: str = "segment"
+    theta_posterior: ThetaPosterior = "segment"
     """`segment`: one θ per change segment, the filtered posterior at its last step (Alg. A2);
     `step`: every step decodes with its own filtered θ."""
     learn_masks: bool = True
@@ -54,7 +58,7 @@ class FNVAEConfig:
     """Initial mask logit: masks start dense (σ(3) ≈ 0.95) and the L1 term prunes them."""
     mask_threshold: float = 0.5
     """An edge is read as present when σ(logit) > this (binary masks, graph.json, s^min)."""
-    mask_gradient: str = "straight_through"
+    mask_gradient: MaskGradient = "straight_through"
     """How mask logits learn (see `masks.py`): `straight_through` (hard Bernoulli draws, the
     Gumbel-sigmoid relaxation's gradient), `contrast` (hard draws; each edge's gradient is the
     loss with it drawn minus without, over the batch's steps) or `relaxed` (soft draws)."""
@@ -74,7 +78,9 @@ class FNVAEConfig:
     k_kl: float = 0.5
     """k3: weight of the KL terms (D.4)."""
     k_sparse: float = 0.1
-    """k4: weight of the sparsity term (D.4)."""
+    """k4: weight of the sparsity term (D.4: 0.1). On the synthetic bench 1.0, with a mask
+    warm-up, recovered the true graph of synthetic_fnmdp where 0.1 left proxy edges
+    (docs/measurements.md); docs/structure.md measures recipes on generated processes."""
     k_smooth: float = 0.02
     """k5: weight of the smoothness term (D.4)."""
     w_s_s: float = 0.1
@@ -93,7 +99,7 @@ class FNVAEConfig:
     """w7: L1 weight of C^{θr→θr} (D.4)."""
     w_s_o: float = 0.1
     """w8: L1 weight of c^{s→o}, pixels only (D.4)."""
-    smoothness: str = "plain"
+    smoothness: Smoothness = "plain"
     """Smoothness loss: `plain` (Eq. A7), `ma` or `ema` (C.5)."""
     smooth_window: int = 2
     """Window T of the moving-average smoothness loss (C.5 uses 2)."""

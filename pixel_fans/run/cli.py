@@ -1,8 +1,12 @@
-"""The command line of `python -m pixel_fans.train`: every `TrainConfig` field a flag, its
-docstring the `--help` text, defaults from the chosen preset.
+"""The command line of `python -m pixel_fans.train`: every `TrainConfig` value a flag named by its
+path (`--model.k-kl`, `--run.total-steps`), its docstring the `--help` text, its default the
+chosen preset's.
 
 Field docstrings (the string literal under a field, as CleanRL's `Args` has them) are read from
-the class's source with `ast`, so the help and the code cannot drift apart.
+the classes' source with `ast`, so the help and the code cannot drift apart. The flat config's
+flags stay as aliases (`--total-steps`, `--sac-batch`, the `--no-masks` switches). Booleans get
+`--section.name` and `--section.no-name`. `--config FILE` starts from a saved config.json
+instead of a preset. Errors are one line (argparse prints the whole usage first).
 """
 
 from __future__ import annotations
@@ -12,21 +16,32 @@ import ast
 import dataclasses
 import inspect
 import itertools
+import json
 import sys
 import textwrap
-import types
 import typing
-from collections.abc import Mapping, Sequence
-from typing import Any, NoReturn, TypeVar
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, NoReturn
 
 import torch
 
-from pixel_fans.run.config import PRESETS, TrainConfig, preset_defaults
+from pixel_fans.run.config import (
+    FLAT_NAMES,
+    PRESETS,
+    SWITCHES,
+    TrainConfig,
+    get_path,
+    is_optional,
+    leaf_fields,
+    preset_config,
+    with_values,
+)
 
 USAGE_ERROR = 2
 PROG = "python -m pixel_fans.train"
-
-T = TypeVar("T")
+NOT_FROM_FILE = ("run.run_dir", "run.resume")
+"""Paths a `--config` file does not carry over: the new run gets its own folder."""
 
 
 def field_docs(cls: type) -> dict[str, str]:
@@ -46,17 +61,14 @@ def field_docs(cls: type) -> dict[str, str]:
     return docs
 
 
-def _flag(name: str) -> str:
-    return "--" + name.replace("_", "-")
+def _option(path: str) -> str:
+    return "--" + path.replace("_", "-")
 
 
-def _base_type(annotation: Any) -> tuple[Any, bool]:
-    """`(type, optional)` of a field annotation such as `int | None`."""
-    origin = typing.get_origin(annotation)
-    if origin in (typing.Union, types.UnionType):
-        args = [arg for arg in typing.get_args(annotation) if arg is not type(None)]
-        return args[0], True
-    return annotation, False
+def _negated(path: str) -> str:
+    """`--model.no-learn-masks` for `model.learn_masks`, `--no-pixels` for `pixels`."""
+    head, _, name = path.rpartition(".")
+    return _option(f"{head}.no_{name}" if head else f"no_{name}")
 
 
 def _parse_bool(text: str) -> bool:
@@ -67,44 +79,8 @@ def _parse_bool(text: str) -> bool:
     raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
 
 
-def add_dataclass_arguments(parser: argparse.ArgumentParser, cls: type,
-                            defaults: Mapping[str, Any], skip: Sequence[str] = ()) -> None:
-    """One flag per field of `cls`: booleans get `--flag` / `--no-flag`, except the switches
-    named `no_*` (`--no-masks`, `--no-rerun`), which get their one flag (`--no-no-masks` would
-    be a double negation, and argparse's own action reads any `--no-` option as False)."""
-    docs = field_docs(cls)
-    hints = typing.get_type_hints(cls)
-    for field in dataclasses.fields(cls):
-        if field.name in skip:
-            continue
-        kind, optional = _base_type(hints[field.name])
-        help_text = f"{docs.get(field.name, '')} (default: {defaults[field.name]})"
-        if kind is bool and field.name.startswith("no_"):
-            parser.add_argument(_flag(field.name), dest=field.name, action="store_const",
-                                const=True, default=defaults[field.name], help=help_text)
-            continue
-        if kind is bool:
-            parser.add_argument(_flag(field.name), dest=field.name,
-                                action=argparse.BooleanOptionalAction,
-                                default=defaults[field.name], help=help_text)
-            continue
-        choices = typing.get_args(kind) if typing.get_origin(kind) is typing.Literal else None
-        converter = str if choices else kind
-        metavar = field.name.upper() if not choices else None
-        parser.add_argument(_flag(field.name), dest=field.name, type=converter, choices=choices,
-                            default=defaults[field.name], help=help_text, metavar=metavar)
-        if optional:
-            parser.set_defaults(**{field.name: defaults[field.name]})
-
-
-def dataclass_from_namespace(cls: type[T], namespace: argparse.Namespace) -> T:
-    """Build `cls` from the parsed flags that name its fields."""
-    names = {field.name for field in dataclasses.fields(cls)}  # type: ignore[arg-type]
-    return cls(**{key: value for key, value in vars(namespace).items() if key in names})
-
-
 class OneLineParser(argparse.ArgumentParser):
-    """An argparse parser whose errors are one line (argparse prints the whole usage first)."""
+    """An argparse parser whose errors are one line."""
 
     def error(self, message: str) -> NoReturn:
         self.exit(USAGE_ERROR, f"pixel_fans.train: error: {message} (see --help)\n")
@@ -115,33 +91,96 @@ def default_preset() -> str:
     return "paper" if torch.cuda.is_available() else "cpu"
 
 
-def build_parser(preset: str) -> argparse.ArgumentParser:
+def build_parser(defaults: TrainConfig) -> argparse.ArgumentParser:
+    """Every path of `TrainConfig` a flag (its flat alias beside it), grouped by section, with
+    `defaults`' values in the help. No flag has a parser default: the namespace holds only what
+    the command line gives."""
     parser = OneLineParser(
-        prog=PROG,
+        prog=PROG, argument_default=argparse.SUPPRESS,
+        usage=f"{PROG} [--preset P | --config FILE] [--task TASK] [--pixels | --symbolic] "
+              "[--method M] [options]",
         description="Train FANS-RL (or the SAC / Oracle baselines) on a non-stationary task.",
         epilog=f"presets: {', '.join(PRESETS)}; `python -m pixel_fans.envs` lists the tasks.",
     )
-    add_dataclass_arguments(parser, TrainConfig, preset_defaults(preset))
-    parser.add_argument("--symbolic", dest="pixels", action="store_false",
-                        help="observe the symbolic state (the same as --no-pixels)")
+    parser.add_argument("--config", metavar="FILE",
+                        help="start from a saved config.json (a run's RUN_DIR/config.json) "
+                             "instead of a preset; flags given beside it win; its run dir is "
+                             "not carried over")
+    aliases = {path: name for name, path in FLAT_NAMES.items()}
+    groups: dict[str, argparse._ArgumentGroup] = {}
+    docs: dict[type, dict[str, str]] = {TrainConfig: field_docs(TrainConfig)}
+    for path, (owner, item, annotation) in leaf_fields().items():
+        section = path.partition(".")[0] if "." in path else "general"
+        if section not in groups:
+            groups[section] = parser.add_argument_group(section, docs[TrainConfig].get(section))
+        group = groups[section]
+        help_text = docs.setdefault(owner, field_docs(owner)).get(item.name, "")
+        help_text = f"{help_text} (default: {get_path(defaults, path)})".replace("%", "%%")
+        names = [_option(path)] + ([_option(aliases[path])] if path in aliases else [])
+        kind = typing.get_args(annotation)[0] if is_optional(annotation) else annotation
+        if kind is bool:
+            negatives = [_negated(path)] + ([_negated(aliases[path])] if path in aliases else [])
+            group.add_argument(*names, dest=path, action="store_const", const=True,
+                               help=f"{help_text} [off: {', '.join(negatives)}]")
+            group.add_argument(*negatives, dest=path, action="store_const", const=False,
+                               help=argparse.SUPPRESS)
+            continue
+        if typing.get_origin(kind) is typing.Literal:
+            group.add_argument(*names, dest=path, choices=typing.get_args(kind), help=help_text)
+        elif typing.get_origin(kind) is tuple:
+            group.add_argument(*names, dest=path, type=typing.get_args(kind)[0], nargs="+",
+                               metavar=item.name.upper(), help=help_text)
+        else:
+            group.add_argument(*names, dest=path, type=kind, metavar=item.name.upper(),
+                               help=help_text)
+    switches = parser.add_argument_group("switches", "ablations and outputs, one flag each")
+    for name, (path, value) in SWITCHES.items():
+        switches.add_argument(_option(name), dest=path, action="store_const", const=value,
+                              help=f"set {_option(path)[2:]} to {value}")
+    switches.add_argument("--symbolic", dest="env.pixels", action="store_const", const=False,
+                          help="observe the symbolic state (the same as --no-pixels)")
     return parser
 
 
-def parse_config(argv: Sequence[str] | None = None) -> TrainConfig:
-    """The `TrainConfig` of a command line (the preset is read first: it sets the defaults)."""
-    argv = list(sys.argv[1:] if argv is None else argv)
+def _base_config(argv: Sequence[str]) -> TrainConfig:
+    """The preset's config, or the `--config` file's (without its run dir)."""
     first = OneLineParser(prog=PROG, add_help=False)
-    first.add_argument("--preset", choices=list(PRESETS), default=default_preset())
-    preset = first.parse_known_args(argv)[0].preset
-    namespace = build_parser(preset).parse_args(argv)
-    return dataclass_from_namespace(TrainConfig, namespace)
+    first.add_argument("--preset", choices=list(PRESETS))
+    first.add_argument("--config", type=Path)
+    known = first.parse_known_args(argv)[0]
+    if known.config is None:
+        return preset_config(known.preset or default_preset())
+    if known.preset is not None:
+        first.error("--preset and --config both give the defaults; drop one of them")
+    try:
+        saved = TrainConfig.from_json(known.config.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, TypeError, ValueError) as error:
+        first.error(f"--config {known.config}: {error}; give a run's config.json")
+    return with_values(saved, dict.fromkeys(NOT_FROM_FILE))
+
+
+def given_values(argv: Sequence[str] | None = None) -> dict[str, Any]:
+    """`{path: value}` of what the command line sets itself (not from a default), with
+    `config` for a `--config` file."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    values = vars(build_parser(_base_config(argv)).parse_args(argv))
+    return {path: tuple(value) if isinstance(value, list) else value  # nargs="+" fields
+            for path, value in values.items()}
+
+
+def parse_config(argv: Sequence[str] | None = None) -> TrainConfig:
+    """The `TrainConfig` of a command line: its flags over the preset's (or `--config` file's)
+    values over the dataclass defaults."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    base = _base_config(argv)
+    values = given_values(argv)
+    values.pop("config", None)
+    try:
+        return with_values(base, values)
+    except (TypeError, ValueError) as error:  # a model value its own checks refuse
+        OneLineParser(prog=PROG).error(str(error))
 
 
 def given_fields(argv: Sequence[str] | None = None) -> set[str]:
-    """The config fields that the command line sets itself (not from a default)."""
-    argv = list(sys.argv[1:] if argv is None else argv)
-    unset = object()  # argparse fills in a default only where the namespace has no value yet
-    names = [field.name for field in dataclasses.fields(TrainConfig)]
-    namespace = argparse.Namespace(**dict.fromkeys(names, unset))
-    build_parser(default_preset()).parse_args(argv, namespace)
-    return {name for name in names if getattr(namespace, name) is not unset}
+    """The config paths that the command line sets itself (and `config` for `--config`)."""
+    return set(given_values(argv))

@@ -1,33 +1,43 @@
-"""Training configuration: one frozen dataclass, named presets, and the resolved-config file.
+"""Training configuration: nested frozen dataclasses, named presets, and the config file.
 
-Presets give the defaults that depend on the budget; a flag given on the command line wins over
+A `TrainConfig` holds one section per part: `env` (the task and its observation), `model` (the
+FN-VAE's own `FNVAEConfig`), `sac` (`SACConfig`), `policy` (what the policy sees) and `run`
+(budgets, schedules, devices and outputs). Every value is addressed by its dotted path
+(`model.k_kl`), which is also its flag (`--model.k-kl`); the flags of the flat config this one
+replaced keep working as aliases (`FLAT_NAMES`, `SWITCHES`).
+
+Presets give the defaults that depend on the budget; a value given on the command line wins over
 its preset. `paper` follows the appendix (Tables A4-A6 for model initialisation, D.4 for sizes);
 `cpu` is the default without CUDA, sized to finish within an hour on 2 cores (the Sawyer-Peg
 pixel run took 25 min there); `debug` is tiny and is what the tests run.
+
+RUN_DIR/config.json holds every value of the resolved config; `TrainConfig.from_json` reads it
+back, and also the flat config.json of runs saved before the sections existed.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
-from dataclasses import dataclass, replace
+import types
+import typing
+from collections.abc import Mapping
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Literal
 
-from pixel_fans.agent import AgentConfig, SACConfig
+from pixel_fans.agent import AgentConfig, PolicyConfig, SACConfig
+from pixel_fans.agent.fans import Method
 from pixel_fans.model import FNVAEConfig
 
-Method = Literal["fans", "sac", "oracle"]
 Device = Literal["auto", "cpu", "cuda"]
 Preset = Literal["debug", "cpu", "paper"]
-Smoothness = Literal["plain", "ma", "ema"]
-MaskGradient = Literal["straight_through", "contrast", "relaxed"]
-CriticTheta = Literal["acting", "held"]
+SECTIONS = ("env", "model", "sac", "policy", "run")
 
 
 @dataclass(frozen=True)
-class TrainConfig:
-    """Everything a training run reads; written to RUN_DIR/config.json."""
+class EnvConfig:
+    """The task and how it is observed."""
 
     task: str = "sawyer_peg"
     """Task name (`python -m pixel_fans.envs` lists them) or gym:ID for any gymnasium Box env."""
@@ -46,30 +56,12 @@ class TrainConfig:
     """Task constructor options, KEY=VALUE[,KEY=VALUE...]: e.g. degree=0.3 on
     half_cheetah_wind_speed_aep, wind_scale=2 on the Half-Cheetah wind tasks (`python -m
     pixel_fans.envs` lists each task's); any gym.make argument on a gym:ID."""
-    method: Method = "fans"
-    """fans (FANS-RL), sac (no θ, the same observation), oracle (SAC given the true θ)."""
-    no_smoothness: bool = False
-    """Ablation: drop the smoothness loss."""
-    no_masks: bool = False
-    """Ablation: no structural relationships (all masks fixed to 1)."""
-    no_compact: bool = False
-    """Ablation: the policy sees all of s and θ, not s^min and θ^min."""
-    no_sparsity: bool = False
-    """Ablation: drop the sparsity loss."""
-    mixed_theta: bool = False
-    """Ablation: one CF inference encoder for a mixed θ instead of separate θ^s and θ^r."""
-    sparsity_weight: float = 0.1
-    """k4, the weight of the masks' L1 term (D.4: 0.1). On the synthetic bench 1.0, with a mask
-    warm-up, recovered the true graph of synthetic_fnmdp where 0.1 left proxy edges
-    (docs/measurements.md); docs/structure.md measures recipes on generated processes."""
-    mask_warmup_updates: int = 0
-    """Initialisation updates under fixed dense masks before the graph is learned (0: the
-    paper, from the first update)."""
-    mask_gradient: MaskGradient = "straight_through"
-    """How the mask logits learn: straight_through (hard draws, Gumbel-sigmoid gradient), contrast
-    (the loss gap between steps drawn with and without each edge) or relaxed (soft masks)."""
-    smoothness: Smoothness = "plain"
-    """Smoothness loss: plain (Eq. A7), ma (moving average) or ema (C.5)."""
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Budgets and schedules of a run, where it runs, and what it writes."""
+
     total_steps: int = 20_000
     """Environment steps of policy learning (after model initialisation)."""
     init_episodes: int = 100
@@ -98,35 +90,8 @@ class TrainConfig:
     Alg. A1's window alone). Every window starts from the θ chain acting carried into it."""
     model_batch: int = 32
     """Sequences per FN-VAE batch (D.4: 256; the presets take fewer for speed on the CPU)."""
-    sac_batch: int = 256
-    """Transitions per SAC batch (D.4.2)."""
-    critic_grad_clip: float = 0.0
-    """Clip each SAC critic step to this global gradient norm (0: unclipped, the paper's SAC);
-    10 held a FANS-RL critic that diverged unclipped (docs/learning_check.md)."""
-    input_clip: float = 10.0
-    """Clip the policy's standardised states (and the Oracle's true θ) to ±this many standard
-    deviations of the initialisation data (0: off). Random episodes span a narrow range that
-    learned gaits leave by up to 40 (a tipped-over cheetah), where critics diverged unclipped
-    (docs/paper_map.md, departure 16)."""
-    standardize_theta: bool = False
-    """Standardise FANS-RL's inferred θ for the policy as the states and the Oracle's true θ are:
-    with the mean and std of the θ the initial model infers for the initialisation episodes,
-    fixed after them, then clipped to ±input_clip (False: θ as the model gives it; departure 16)."""
-    critic_theta: CriticTheta = "acting"
-    """The inferred θ FANS-RL's critics train on: acting (the θ each step was acted on with) or
-    held (for every step, the θ inferred at the last step of its change segment, Alg. A2's θ held
-    between change points, known only in hindsight; the actor keeps the θ it acts on: an
-    asymmetric actor-critic, docs/paper_map.md, departure 19). FANS-RL only."""
     replay_size: int = 50_000
     """Replay capacity in env steps (D.4.2)."""
-    latent_dim: int = 40
-    """Latent state features of the pixel model (D.4)."""
-    theta_s_dim: int = 20
-    """Dimensions of the inferred θ^s (D.4: 40 latent change factors, split evenly between θ^s
-    and θ^r; the cpu and debug presets take 4). Never the task's number of true factors: the
-    learned masks decide which dimensions matter."""
-    theta_r_dim: int = 20
-    """Dimensions of the inferred θ^r (see --theta-s-dim)."""
     seed: int = 0
     """Seed of everything (envs, networks, sampling)."""
     device: Device = "auto"
@@ -141,8 +106,6 @@ class TrainConfig:
     """Continue the run in this folder from its newest good checkpoint, with its saved config;
     only --total-steps (to train a finished run on), --device, --threads, --rerun-spawn and
     --rerun-connect may be given with it."""
-    preset: Preset = "cpu"
-    """Budget and sizes: debug (tests), cpu (default without CUDA), paper (default with CUDA)."""
     eval_every: int = 5_000
     """Env steps between evaluation phases (0: only at the end)."""
     eval_episodes: int = 5
@@ -153,14 +116,14 @@ class TrainConfig:
     """How many of the newest checkpoints to keep."""
     log_every: int = 1_000
     """Policy steps between progress lines and metric rows of the losses."""
+    rerun: bool = True
+    """Write a Rerun recording (--no-rerun: none at all)."""
     rerun_save: str | None = None
     """Write the Rerun recording here (default: RUN_DIR/recording.rrd)."""
     rerun_spawn: bool = False
     """Open a Rerun viewer and stream to it (warns once and goes on where none can open)."""
     rerun_connect: str | None = None
     """Stream to a running viewer at this address (e.g. rerun+http://127.0.0.1:9876/proxy)."""
-    no_rerun: bool = False
-    """Write no recording at all."""
     rerun_every: int = 500
     """Policy steps between logged frames / reconstructions / predictions / θ (sparse)."""
     tensorboard: bool = False
@@ -169,45 +132,202 @@ class TrainConfig:
     save_video: bool = False
     """Also save each evaluation's first episode as an MP4 in RUN_DIR/videos."""
 
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything a training run reads; written to RUN_DIR/config.json."""
+
+    preset: Preset = "cpu"
+    """Budget and sizes: debug (tests), cpu (default without CUDA), paper (default with CUDA)."""
+    method: Method = "fans"
+    """fans (FANS-RL), sac (no θ, the same observation), oracle (SAC given the true θ)."""
+    env: EnvConfig = field(default_factory=EnvConfig)
+    """The task and its observation."""
+    model: FNVAEConfig = field(default_factory=FNVAEConfig)
+    """The FN-VAE (FANS-RL's world model; on pixels also the baselines' state encoder)."""
+    sac: SACConfig = field(default_factory=SACConfig)
+    """SAC, the policy learner of every method."""
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    """What the policy sees and what its critics train on."""
+    run: RunConfig = field(default_factory=RunConfig)
+    """Budgets, schedules, devices and outputs."""
+
     def to_json(self) -> str:
         return json.dumps(dataclasses.asdict(self), indent=2, sort_keys=True)
 
     @classmethod
     def from_json(cls, text: str) -> TrainConfig:
-        """The saved config; a `ValueError` for a run whose FN-VAE sized θ by the task's true
-        factors (saved before θ sizes were configuration), which this version cannot rebuild."""
+        """A saved config, sectioned or flat (saved before the sections existed); a
+        `ValueError` for a run whose FN-VAE sized θ by the task's true factors (saved before θ
+        sizes were configuration), which this version cannot rebuild."""
         values: dict[str, Any] = json.loads(text)
-        if "theta_s_dim" not in values and (values.get("method") == "fans"
-                                            or values.get("pixels") is not False):
-            raise ValueError("this run was saved before θ sizes were configuration: its FN-VAE "
-                             "has one θ dimension per true factor, which this version never "
-                             "reads; start a new run")
-        values.setdefault("input_clip", 0.0)  # saved before the clip existed: trained without
-        names = {field.name for field in dataclasses.fields(cls)}
-        return cls(**{key: value for key, value in values.items() if key in names})
+        if not isinstance(values.get("run"), dict):
+            return from_flat(values)
+        return _build(cls, values)
+
+
+FLAT_NAMES: dict[str, str] = {
+    **{f.name: f"env.{f.name}" for f in dataclasses.fields(EnvConfig)},
+    **{f.name: f"run.{f.name}" for f in dataclasses.fields(RunConfig) if f.name != "rerun"},
+    **{name: f"model.{name}" for name in ("latent_dim", "theta_s_dim", "theta_r_dim",
+                                           "mask_gradient", "smoothness")},
+    "mixed_theta": "model.mixed_theta_encoder",
+    "sparsity_weight": "model.k_sparse",
+    "mask_warmup_updates": "model.mask_warmup_steps",
+    "sac_batch": "sac.batch_size",
+    "critic_grad_clip": "sac.critic_grad_clip",
+    **{f.name: f"policy.{f.name}" for f in dataclasses.fields(PolicyConfig)
+       if f.name != "compact"},
+}
+"""The flags of the flat config, before the sections, and the path each one sets."""
+
+SWITCHES: dict[str, tuple[str, Any]] = {
+    "no_masks": ("model.learn_masks", False),
+    "no_sparsity": ("model.k_sparse", 0.0),
+    "no_smoothness": ("model.k_smooth", 0.0),
+    "no_compact": ("policy.compact", False),
+    "no_rerun": ("run.rerun", False),
+}
+"""The ablation and output switches (`--no-masks`): each sets one path to one value."""
 
 
 PRESETS: dict[str, dict[str, Any]] = {
-    "debug": dict(total_steps=120, init_episodes=2, init_updates=3, start_steps=40,
-                  model_every=4, sequence_length=4, model_batch=4, sac_batch=32, replay_size=2_000,
-                  latent_dim=8, theta_s_dim=4, theta_r_dim=4, image_size=16, frame_stack=2,
-                  eval_every=60, eval_episodes=1, checkpoint_every=60, log_every=30,
-                  rerun_every=30),
+    "debug": {"env.image_size": 16, "env.frame_stack": 2,
+              "model": FNVAEConfig.tiny(latent_dim=8), "sac.batch_size": 32,
+              "run.total_steps": 120, "run.init_episodes": 2, "run.init_updates": 3,
+              "run.start_steps": 40, "run.model_every": 4, "run.sequence_length": 4,
+              "run.model_batch": 4, "run.replay_size": 2_000, "run.eval_every": 60,
+              "run.eval_episodes": 1, "run.checkpoint_every": 60, "run.log_every": 30,
+              "run.rerun_every": 30},
     # Sized from the measured cost of a pixel FN-VAE update at 32 px, batch 16 × 10 (about 2 s,
     # 300 + 500 of them); timed end to end, the Sawyer-Peg pixel run took 25 min on 2 cores.
-    "cpu": dict(total_steps=5_000, init_episodes=20, init_updates=300, start_steps=1_000,
-                model_every=10, model_batch=16, theta_s_dim=4, theta_r_dim=4, sac_batch=256,
-                image_size=32, eval_every=2_500),
-    "paper": dict(total_steps=200_000, init_episodes=100, init_updates=5_000, start_steps=5_000,
-                  model_every=1, model_batch=32, image_size=64, eval_every=10_000),
+    "cpu": {"env.image_size": 32, "model.theta_s_dim": 4, "model.theta_r_dim": 4,
+            "run.total_steps": 5_000, "run.init_episodes": 20, "run.init_updates": 300,
+            "run.start_steps": 1_000, "run.model_every": 10, "run.model_batch": 16,
+            "run.eval_every": 2_500},
+    "paper": {"env.image_size": 64, "run.total_steps": 200_000, "run.init_episodes": 100,
+              "run.init_updates": 5_000, "run.start_steps": 5_000, "run.model_every": 1,
+              "run.model_batch": 32, "run.eval_every": 10_000},
 }
+"""Each preset's values over the dataclass defaults, by path (a section name sets it whole)."""
 
 
-def preset_defaults(preset: str) -> dict[str, Any]:
+def preset_config(preset: str) -> TrainConfig:
     """The dataclass defaults with `preset` applied."""
-    defaults = {field.name: field.default for field in dataclasses.fields(TrainConfig)}
-    defaults.update(PRESETS[preset], preset=preset)
-    return defaults
+    return with_values(TrainConfig(preset=preset),  # type: ignore[arg-type]
+                       {**PRESETS[preset], "model.mask_anneal_steps": None})
+
+
+def with_values(config: TrainConfig, values: Mapping[str, Any]) -> TrainConfig:
+    """`config` with the values at `values`' paths (`run.seed`) or flat names (`seed`,
+    `no_masks`) replaced, checked against their types.
+
+    `model.mask_anneal_steps` follows the initialisation (the updates after the mask warm-up)
+    wherever those change and it is not given itself; None also asks for it.
+    """
+    paths: dict[str, Any] = {}
+    for name, value in values.items():
+        if name in SWITCHES:
+            path, value = SWITCHES[name] if value else (None, None)
+            if path is None:
+                continue
+        else:
+            path = FLAT_NAMES.get(name, name)
+        paths[path] = value
+    anneal = "model.mask_anneal_steps"
+    if paths.get(anneal, 0) is None or (anneal not in paths and {
+            "run.init_updates", "model.mask_warmup_steps", "model"} & set(paths)):
+        paths.pop(anneal, None)
+        config = _replace_paths(config, paths)
+        paths = {anneal: max(config.run.init_updates - config.model.mask_warmup_steps, 1)}
+    return _replace_paths(config, paths)
+
+
+def _replace_paths(config: TrainConfig, paths: Mapping[str, Any]) -> TrainConfig:
+    sections: dict[str, dict[str, Any]] = {}
+    top: dict[str, Any] = {}
+    for path, value in paths.items():
+        section, _, name = path.partition(".")
+        if not name:
+            top[section] = value
+        elif section in SECTIONS:
+            sections.setdefault(section, {})[name] = value
+        else:
+            raise KeyError(f"unknown config path {path!r}")
+    for section, changed in sections.items():
+        top[section] = replace(top.get(section, getattr(config, section)), **changed)
+    return replace(config, **top)
+
+
+def from_flat(values: Mapping[str, Any]) -> TrainConfig:
+    """A config saved flat (before the sections) as this version spells it: the values it
+    holds over the preset's model base and the dataclass defaults, as it was built then."""
+    if "theta_s_dim" not in values and (values.get("method") == "fans"
+                                        or values.get("pixels") is not False):
+        raise ValueError("this run was saved before θ sizes were configuration: its FN-VAE "
+                         "has one θ dimension per true factor, which this version never "
+                         "reads; start a new run")
+    preset = values.get("preset", "cpu")
+    base = TrainConfig(preset=preset, model=FNVAEConfig.tiny() if preset == "debug"
+                       else FNVAEConfig())
+    known = {key: value for key, value in values.items()
+             if key in FLAT_NAMES or key in ("method",)}
+    known.setdefault("input_clip", 0.0)  # saved before the clip existed: trained without
+    switches = {key: values[key] for key in SWITCHES if values.get(key)}
+    return with_values(base, {**known, **switches, "model.mask_anneal_steps": None})
+
+
+def _build(cls: type, values: Mapping[str, Any]) -> Any:
+    """`cls` from a JSON object: nested sections built likewise, lists back to tuples, keys
+    this version does not know skipped, missing ones at their defaults."""
+    hints = typing.get_type_hints(cls)
+    kwargs: dict[str, Any] = {}
+    for item in dataclasses.fields(cls):
+        if item.name not in values:
+            continue
+        value, kind = values[item.name], hints[item.name]
+        if dataclasses.is_dataclass(kind) and isinstance(value, dict):
+            value = _build(kind, value)  # type: ignore[arg-type]
+        elif isinstance(value, list):
+            value = tuple(value)
+        kwargs[item.name] = value
+    return cls(**kwargs)
+
+
+def leaf_fields() -> dict[str, tuple[type, dataclasses.Field[Any], Any]]:
+    """`{path: (owning class, field, annotation)}` for every value of a `TrainConfig`."""
+    leaves: dict[str, tuple[type, dataclasses.Field[Any], Any]] = {}
+    hints = typing.get_type_hints(TrainConfig)
+    for item in dataclasses.fields(TrainConfig):
+        kind = hints[item.name]
+        if dataclasses.is_dataclass(kind):
+            section_hints = typing.get_type_hints(kind)
+            for inner in dataclasses.fields(kind):
+                leaves[f"{item.name}.{inner.name}"] = (kind, inner,  # type: ignore[assignment]
+                                                       section_hints[inner.name])
+        else:
+            leaves[item.name] = (TrainConfig, item, kind)
+    return leaves
+
+
+def get_path(config: TrainConfig, path: str) -> Any:
+    """The value at a dotted path (`run.seed`) or flat name (`seed`)."""
+    value: Any = config
+    for part in FLAT_NAMES.get(path, path).split("."):
+        value = getattr(value, part)
+    return value
+
+
+def flag(path: str) -> str:
+    """The flag a user knows a path by: its flat alias where it has one (`--total-steps`),
+    else its dotted name (`--model.k-kl`)."""
+    flat = next((name for name, target in FLAT_NAMES.items() if target == path), None)
+    return "--" + (flat or path).replace("_", "-")
+
+
+def is_optional(annotation: Any) -> bool:
+    return (typing.get_origin(annotation) in (typing.Union, types.UnionType)
+            and type(None) in typing.get_args(annotation))
 
 
 def save_config(config: TrainConfig, run_dir: Path) -> None:
@@ -215,29 +335,7 @@ def save_config(config: TrainConfig, run_dir: Path) -> None:
     (run_dir / "config.json").write_text(config.to_json() + "\n")
 
 
-def model_config(config: TrainConfig) -> FNVAEConfig:
-    """The FN-VAE config of a run: D.4's sizes (tiny ones for `debug`) with the ablations."""
-    base = FNVAEConfig.tiny() if config.preset == "debug" else FNVAEConfig()
-    return replace(
-        base,
-        latent_dim=config.latent_dim,
-        theta_s_dim=config.theta_s_dim,
-        theta_r_dim=config.theta_r_dim,
-        mixed_theta_encoder=config.mixed_theta,
-        learn_masks=not config.no_masks,
-        k_sparse=0.0 if config.no_sparsity else config.sparsity_weight,
-        k_smooth=0.0 if config.no_smoothness else base.k_smooth,
-        smoothness=config.smoothness,
-        mask_warmup_steps=config.mask_warmup_updates,
-        mask_gradient=config.mask_gradient,
-        mask_anneal_steps=max(config.init_updates - config.mask_warmup_updates, 1),
-    )
-
-
 def agent_config(config: TrainConfig) -> AgentConfig:
-    """The agent of a run: its method, its FN-VAE (`model_config`) and SAC's settings."""
-    return AgentConfig(
-        method=config.method, model=model_config(config),
-        sac=SACConfig(batch_size=config.sac_batch, critic_grad_clip=config.critic_grad_clip),
-        compact=not config.no_compact, input_clip=config.input_clip,
-        standardize_theta=config.standardize_theta, critic_theta=config.critic_theta)
+    """The agent of a run: its method and the FN-VAE, SAC and policy sections."""
+    return AgentConfig(method=config.method, model=config.model, sac=config.sac,
+                       policy=config.policy)

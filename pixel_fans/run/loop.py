@@ -83,16 +83,16 @@ class Trainer:
         self.config, self.run_dir, self.device = config, run_dir, device
         self.env, self.spec = make_run_env(config, "env")
         self.eval_env, _ = make_run_env(config, "eval")
-        self.agent = Agent(self.spec, agent_config(config), device, config.seed)
+        self.agent = Agent(self.spec, agent_config(config), device, config.run.seed)
         self.model = self.agent.model  # the agent's FN-VAE (None without one), read throughout
-        self.replay = self.agent.replay_buffer(config.replay_size)
+        self.replay = self.agent.replay_buffer(config.run.replay_size)
         self.eval_perception = self.agent.new_perception()
-        self.rng = np.random.default_rng(derive_seed(config.seed, "trainer"))
+        self.rng = np.random.default_rng(derive_seed(config.run.seed, "trainer"))
         self.step = 0
         self.policy_steps = 0
         self.episodes = 0
-        self.next_checkpoint = config.checkpoint_every
-        self.next_eval = config.eval_every if config.eval_every > 0 else config.total_steps
+        self.next_checkpoint = config.run.checkpoint_every
+        self.next_eval = config.run.eval_every or config.run.total_steps
         self.latest: dict[str, float] = {}
         self.last_eval: dict[str, float] = {}
         self.last_eval_step = -1
@@ -113,7 +113,8 @@ class Trainer:
         checkpoint (none exists before initialisation ends)."""
         config, spec = self.config, self.spec
         episodes: list[list[tuple[np.ndarray, np.ndarray, float, bool, bool, dict]]] = []
-        scratch = self.agent.replay_buffer(max(config.init_episodes * (spec.episode_length + 1), 2))
+        scratch = self.agent.replay_buffer(
+            max(config.run.init_episodes * (spec.episode_length + 1), 2))
         # placeholders for the θ (and pixel states) the fitted model labels them with
         blank: dict[str, np.ndarray | None] = dict(theta_s=None, theta_r=None, latent_state=None)
         if self.model is not None:
@@ -122,8 +123,8 @@ class Trainer:
                          theta_r=np.zeros(dims.theta_r_dim, np.float32))
             if spec.pixels:
                 blank["latent_state"] = np.zeros(dims.state_dim, np.float32)
-        progress = self._phase("random episodes", config.init_episodes, "episodes")
-        for _ in range(config.init_episodes):
+        progress = self._phase("random episodes", config.run.init_episodes, "episodes")
+        for _ in range(config.run.init_episodes):
             obs, info = self._reset_env()
             rows: list[tuple[np.ndarray, np.ndarray, float, bool, bool, dict]] = []
             done, first = False, True
@@ -166,17 +167,17 @@ class Trainer:
         start from a θ_{m-1} as acting's steps do (`model_training`)."""
         assert self.model is not None
         config = self.config
-        length = min(config.sequence_length, len(scratch))
-        sample = scratch.sample_sequences(max(config.model_batch, 8), length, self.rng)
+        length = min(config.run.sequence_length, len(scratch))
+        sample = scratch.sample_sequences(max(config.run.model_batch, 8), length, self.rng)
         self.model.fit_normalization(to_model_batch(sample, self.device))
-        relabel_every = max(config.init_updates // RELABELS, 1)
-        progress = self._phase("model initialisation", config.init_updates, "updates")
-        for update in range(config.init_updates):
+        relabel_every = max(config.run.init_updates // RELABELS, 1)
+        progress = self._phase("model initialisation", config.run.init_updates, "updates")
+        for update in range(config.run.init_updates):
             self.model.anneal(update)
             if update % relabel_every == 0:
                 self.agent.relabel(scratch)
             values = self._model_update(scratch)
-            if (update + 1) % max(config.init_updates // 5, 1) == 0:
+            if (update + 1) % max(config.run.init_updates // 5, 1) == 0:
                 self._log({f"init/{key}": value for key, value in values.items()})
             progress.advance()
             _stop_initialisation(stop, "fitting the model")
@@ -217,8 +218,8 @@ class Trainer:
 
     def _model_update(self, replay: ReplayBuffer) -> dict[str, float]:
         config = self.config
-        values = self.agent.update_model(replay, self.rng, config.sequence_length,
-                                         config.model_batch, config.model_burn_in)
+        values = self.agent.update_model(replay, self.rng, config.run.sequence_length,
+                                         config.run.model_batch, config.run.model_burn_in)
         self._check_skipped()
         return values
 
@@ -252,9 +253,9 @@ class Trainer:
         change = True
         if self.logger is not None:
             self.logger.steps_per_second(self.policy_steps)  # the rate's starting point
-        while self.policy_steps < config.total_steps:
+        while self.policy_steps < config.run.total_steps:
             theta_true = theta_vector(spec, info)
-            if self.policy_steps < config.start_steps:
+            if self.policy_steps < config.run.start_steps:
                 action = self.rng.uniform(-1.0, 1.0, spec.action_dim).astype(np.float32)
             else:
                 action = self.agent.act(percept, theta_true, deterministic=False)
@@ -275,13 +276,13 @@ class Trainer:
             if done:
                 self.replay.add_final(next_obs, **self._stored(next_percept, next_info,
                                                                next_change))
-            if self.model is not None and self.policy_steps % config.model_every == 0:
+            if self.model is not None and self.policy_steps % config.run.model_every == 0:
                 self.latest.update(self._model_update(self.replay))
             self.latest.update(self._sac_update())
-            if self.policy_steps % config.rerun_every == 0:
+            if self.policy_steps % config.run.rerun_every == 0:
                 # o_t with its reconstruction, and the prediction of o_{t+1} from (s_t, a_t)
                 self._log_views(obs, action, percept, info)
-            if self.policy_steps % config.log_every == 0:
+            if self.policy_steps % config.run.log_every == 0:
                 self._log(dict(self.latest))
                 assert self.logger is not None
                 self.logger.progress(self.policy_steps, "train")
@@ -290,25 +291,25 @@ class Trainer:
             obs, info, percept, change = next_obs, next_info, next_percept, next_change
             first = False
             if done:
-                every = config.refresh_theta_every
+                every = config.run.refresh_theta_every
                 if self.model is not None and every and (
                         (self.policy_steps - length) // every < self.policy_steps // every):
                     self.agent.relabel(self.replay)
                 self._end_episode(episode_return, episode_success, length, next_info)
-                if self.agent.updater is not None and config.model_lr_decay < 1:
+                if self.agent.updater is not None and config.run.model_lr_decay < 1:
                     self.agent.updater.scale_learning_rates(
-                        config.model_lr_decay ** (self.episodes - config.init_episodes))
+                        config.run.model_lr_decay ** (self.episodes - config.run.init_episodes))
                 episode_return, episode_success, length = 0.0, False, 0
                 if self.policy_steps >= self.next_eval:
                     self._evaluate(stop)
                 if self.policy_steps >= self.next_checkpoint or (
                         stop_after is not None and self.policy_steps >= stop_after):
                     while self.next_checkpoint <= self.policy_steps:
-                        self.next_checkpoint += config.checkpoint_every
+                        self.next_checkpoint += config.run.checkpoint_every
                     self.save(mid_episode=False)
                     if stop_after is not None and self.policy_steps >= stop_after:
                         return
-                if self.policy_steps >= config.total_steps:
+                if self.policy_steps >= config.run.total_steps:
                     break
                 obs, info = self._reset_env()
                 first, change = True, True
@@ -345,16 +346,16 @@ class Trainer:
         config = self.config
         due = self.next_eval
         while self.next_eval <= self.policy_steps:
-            self.next_eval += config.eval_every if config.eval_every > 0 else config.total_steps
+            self.next_eval += config.run.eval_every or config.run.total_steps
         video = None
-        if config.save_video:
+        if config.run.save_video:
             video = self.run_dir / "videos" / f"eval_step_{self.step:09d}.mp4"
             video.parent.mkdir(exist_ok=True)
-        progress = self._phase("evaluation", config.eval_episodes, "episodes")
+        progress = self._phase("evaluation", config.run.eval_episodes, "episodes")
         try:
             metrics = evaluate(self.eval_env, self.env, self.spec, self.eval_perception,
                                lambda percept, theta: self.agent.act(percept, theta, True),
-                               config.eval_episodes, video, progress.advance,
+                               config.run.eval_episodes, video, progress.advance,
                                (lambda: bool(stop)) if stop is not None else None).metrics
         except EvaluationStopped:
             self.next_eval = due
@@ -395,7 +396,7 @@ class Trainer:
     def save(self, mid_episode: bool, finished: bool = False) -> Path:
         """A checkpoint; `finished` marks the one written after the final evaluation."""
         return save_checkpoint(self.run_dir, self.step, self.payload(mid_episode, finished),
-                               self.config.keep_checkpoints)
+                               self.config.run.keep_checkpoints)
 
     def restore(self, state: dict[str, Any]) -> None:
         for name in ("step", "policy_steps", "episodes", "next_checkpoint",
@@ -447,16 +448,16 @@ def run(config: TrainConfig, *, stop_after: int | None = None,
     command: the command line that started it, for RUN_DIR/provenance.jsonl.
     stop_after: stop cleanly at the first episode end after this many policy steps, with a
     checkpoint (for resume tests), as if the run had been interrupted there.
-    resume_overrides: with `config.resume`, the fields (of `RESUME_OVERRIDES`) taken from
+    resume_overrides: with `config.run.resume`, the fields (of `RESUME_OVERRIDES`) taken from
     `config` rather than the saved config, which is rewritten with them; a larger
     `total_steps` trains a finished run on.
     """
     config, run_dir, resuming = prepare_run(config, resume_overrides)
     check_values(config, resolve_pixels(config))
-    device = resolve_device(config.device)
-    if config.threads > 0:
-        torch.set_num_threads(config.threads)
-    seed_everything(config.seed)
+    device = resolve_device(config.run.device)
+    if config.run.threads > 0:
+        torch.set_num_threads(config.run.threads)
+    seed_everything(config.run.seed)
     trainer = Trainer(config, run_dir, device)
     lock: RunFolderLock | None = None
     try:
@@ -483,13 +484,13 @@ def run(config: TrainConfig, *, stop_after: int | None = None,
         sinks = [sink_factory(config, trainer.spec, run_dir, trainer.model,
                               state.get("recording_id") if state else None)
                  if sink_factory else None,
-                 TensorBoardSink(run_dir) if config.tensorboard else None]
-        trainer.logger = RunLogger(run_dir, config.total_steps, combined(sinks))
-        options = f" [{config.task_options}]" if config.task_options else ""
-        print(f"pixel_fans: {config.task}{options} "
+                 TensorBoardSink(run_dir) if config.run.tensorboard else None]
+        trainer.logger = RunLogger(run_dir, config.run.total_steps, combined(sinks))
+        options = f" [{config.env.task_options}]" if config.env.task_options else ""
+        print(f"pixel_fans: {config.env.task}{options} "
               f"({'pixels' if trainer.spec.pixels else 'symbolic'}), "
               f"method {config.method}, preset {config.preset}, device {device}, "
-              f"{config.init_episodes} init episodes + {config.total_steps} steps, "
+              f"{config.run.init_episodes} init episodes + {config.run.total_steps} steps, "
               f"run dir {run_dir}", flush=True)
         with stop_on_signals() as stop:
             if state is not None:
@@ -498,7 +499,7 @@ def run(config: TrainConfig, *, stop_after: int | None = None,
                 trainer.initialise(stop)
                 trainer.save(mid_episode=False)
             trainer.learn(stop, stop_after)
-            if stop_after is not None and trainer.policy_steps < config.total_steps:
+            if stop_after is not None and trainer.policy_steps < config.run.total_steps:
                 return dict(trainer.last_eval)
             if trainer.last_eval_step != trainer.policy_steps and not trainer._evaluate(stop):
                 trainer.save(mid_episode=False)

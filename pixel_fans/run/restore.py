@@ -65,7 +65,7 @@ def load(run_dir: Path | str, device: str = "auto") -> LoadedRun:
     set_threads(config)
     env, spec = make_run_env(config, "eval")
     env.close()
-    agent = Agent(spec, agent_config(config), resolve_device(device), config.seed)
+    agent = Agent(spec, agent_config(config), resolve_device(device), config.run.seed)
     try:
         agent.load_state_dict(state)
     except (RuntimeError, KeyError) as error:
@@ -74,8 +74,8 @@ def load(run_dir: Path | str, device: str = "auto") -> LoadedRun:
 
 
 def set_threads(config: TrainConfig) -> None:
-    if config.threads > 0:
-        torch.set_num_threads(config.threads)
+    if config.run.threads > 0:
+        torch.set_num_threads(config.run.threads)
 
 
 def misfit_error(run_dir: Path, checkpoint: Path, error: Exception) -> RunDirError:

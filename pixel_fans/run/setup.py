@@ -7,7 +7,6 @@ prints it and exits 2, before anything is written or trained.
 
 from __future__ import annotations
 
-import dataclasses
 import errno
 import importlib
 import os
@@ -32,7 +31,7 @@ from pixel_fans.envs.registry import (
 from pixel_fans.envs.rendering import RenderingUnavailable, probe_offscreen
 from pixel_fans.envs.spec import EnvSpec
 from pixel_fans.run.checkpoint import checkpoint_paths
-from pixel_fans.run.config import TrainConfig
+from pixel_fans.run.config import TrainConfig, flag, get_path, with_values
 from pixel_fans.run.lock import RunFolderBusy, check_not_busy
 from pixel_fans.run.tensorboard import TensorBoardUnavailable
 from pixel_fans.run.tensorboard import check_available as check_tensorboard
@@ -54,68 +53,84 @@ def resolve_device(name: str) -> torch.device:
 
 def resolve_pixels(config: TrainConfig) -> bool:
     """The observation mode: the flag, else the task's paper default (gym: tasks: symbolic)."""
-    if config.task.startswith(GYM_PREFIX):
-        return bool(config.pixels)
+    if config.env.task.startswith(GYM_PREFIX):
+        return bool(config.env.pixels)
     try:
-        entry = get_task(config.task)
+        entry = get_task(config.env.task)
     except UnknownTask as error:
         raise UsageError(str(error)) from error
-    return entry.pixels_default if config.pixels is None else config.pixels
+    return entry.pixels_default if config.env.pixels is None else config.env.pixels
 
 
 def make_run_env(config: TrainConfig, role: str) -> tuple[gym.Env, EnvSpec]:
     """The run's env for `role` (`env` for training, `eval` for evaluation: each its own seed
     from the run's), with the task options and observation settings of `config`; a
     `UsageError` for an unknown task, a missing suite or a bad option."""
-    options: dict[str, Any] = dict(pixels=resolve_pixels(config), image_size=config.image_size,
-                                   frame_stack=config.frame_stack, camera=config.camera)
+    options: dict[str, Any] = dict(pixels=resolve_pixels(config), image_size=config.env.image_size,
+                                   frame_stack=config.env.frame_stack, camera=config.env.camera)
     try:
-        options.update(parse_task_options(config.task, config.task_options))
-        return make_env(config.task, seed=derive_seed(config.seed, role), **options)
+        options.update(parse_task_options(config.env.task, config.env.task_options))
+        return make_env(config.env.task, seed=derive_seed(config.run.seed, role), **options)
     except (MissingSuite, ValueError) as error:  # unknown task, gym id problems, bad sizes
         raise UsageError(str(error)) from error
 
 
+POSITIVE = ("run.total_steps", "run.init_episodes", "run.init_updates", "run.sequence_length",
+            "run.model_batch", "run.replay_size", "run.eval_episodes", "run.checkpoint_every",
+            "run.keep_checkpoints", "run.log_every", "run.rerun_every", "run.model_every",
+            "env.frame_stack", "model.latent_dim", "model.theta_s_dim", "model.theta_r_dim",
+            "model.inference_hidden", "model.lstm_hidden", "model.cf_dynamics_hidden",
+            "model.dynamics_hidden", "model.decoder_hidden", "model.learning_rate",
+            "model.mask_learning_rate", "model.pixel_std", "model.reward_std",
+            "model.mask_tau_start", "model.mask_tau_end", "sac.batch_size", "sac.hidden_dim",
+            "sac.hidden_layers", "sac.actor_lr", "sac.critic_lr", "sac.alpha_lr")
+"""Config values that only work above 0 (counts, sizes, rates, temperatures)."""
+NON_NEGATIVE = ("run.start_steps", "run.eval_every", "run.threads", "run.refresh_theta_every",
+                "run.model_burn_in", "model.k_rec", "model.k_pred", "model.k_kl",
+                "model.k_sparse", "model.k_smooth", "model.w_s_s", "model.w_a_s",
+                "model.w_theta_s_s", "model.w_s_r", "model.w_a_r", "model.w_theta_s_theta_s",
+                "model.w_theta_r_theta_r", "model.w_s_o", "model.kl_free_nats",
+                "model.grad_clip_norm", "model.mask_warmup_steps", "sac.critic_grad_clip",
+                "policy.input_clip")
+"""Config values that may be 0 (weights, clips, schedules that 0 turns off) but not below."""
+
+
 def check_values(config: TrainConfig, pixels: bool) -> None:
     """Budgets, sizes and counts that cannot work, and sinks that cannot be written."""
-    if config.tensorboard:
+    if config.run.tensorboard:
         try:
             check_tensorboard()
         except TensorBoardUnavailable as error:
             raise UsageError(str(error)) from error
-    positive = ["total_steps", "init_episodes", "init_updates", "sequence_length", "model_batch",
-                "sac_batch", "replay_size", "latent_dim", "theta_s_dim", "theta_r_dim",
-                "eval_episodes", "checkpoint_every", "keep_checkpoints", "log_every",
-                "rerun_every", "model_every"]
-    for name in positive:
-        value = getattr(config, name)
-        if value < 1:
-            flag = "--" + name.replace("_", "-")
-            raise UsageError(f"{flag} must be a positive number, got {value}")
-    for name in ("start_steps", "eval_every", "threads", "sparsity_weight",
-                 "mask_warmup_updates", "critic_grad_clip", "input_clip", "refresh_theta_every",
-                 "model_burn_in"):
-        if getattr(config, name) < 0:
-            raise UsageError(f"--{name.replace('_', '-')} must be >= 0")
-    if config.mask_warmup_updates and config.mask_warmup_updates >= config.init_updates:
-        raise UsageError(f"--mask-warmup-updates {config.mask_warmup_updates} leaves none of the "
-                         f"{config.init_updates} --init-updates to learn the graph; lower it")
-    if not 0 < config.model_lr_decay <= 1:
-        raise UsageError(f"--model-lr-decay must be in (0, 1], got {config.model_lr_decay} "
+    for path in POSITIVE:
+        value = get_path(config, path)
+        if not value > 0:
+            raise UsageError(f"{flag(path)} must be a positive number, got {value}")
+    for path in NON_NEGATIVE:
+        value = get_path(config, path)
+        if not value >= 0:
+            raise UsageError(f"{flag(path)} must be >= 0, got {value}")
+    for path in ("sac.gamma", "sac.tau"):
+        if not 0 < get_path(config, path) <= 1:
+            raise UsageError(f"{flag(path)} must be in (0, 1], got {get_path(config, path)}")
+    warmup = config.model.mask_warmup_steps
+    if warmup and warmup >= config.run.init_updates:
+        raise UsageError(f"--mask-warmup-updates {warmup} leaves none of the "
+                         f"{config.run.init_updates} --init-updates to learn the graph; lower it")
+    if not 0 < config.run.model_lr_decay <= 1:
+        raise UsageError(f"--model-lr-decay must be in (0, 1], got {config.run.model_lr_decay} "
                          "(1: a constant learning rate)")
-    if config.frame_stack < 1:
-        raise UsageError(f"--frame-stack must be at least 1, got {config.frame_stack}")
     if pixels:
         try:
-            conv_geometry(config.image_size)
+            conv_geometry(config.env.image_size)
         except ValueError as error:
-            raise UsageError(f"--image-size {config.image_size}: {error} "
+            raise UsageError(f"--image-size {config.env.image_size}: {error} "
                              f"(minimum {MIN_IMAGE_SIZE})") from error
-    if config.env_module:
+    if config.env.env_module:
         try:
-            importlib.import_module(config.env_module)
+            importlib.import_module(config.env.env_module)
         except ImportError as error:
-            raise UsageError(f"--env-module {config.env_module}: {error}") from error
+            raise UsageError(f"--env-module {config.env.env_module}: {error}") from error
 
 
 def check_writable(folder: Path) -> None:
@@ -154,7 +169,8 @@ def check_rendering(spec: EnvSpec) -> None:
             raise UsageError(str(error)) from error
 
 
-RESUME_OVERRIDES = ("total_steps", "device", "threads", "rerun_spawn", "rerun_connect")
+RESUME_OVERRIDES = ("run.total_steps", "run.device", "run.threads", "run.rerun_spawn",
+                    "run.rerun_connect")
 """The config fields a resumed run may take from the command line instead of its saved config:
 its budget, and where and how it runs."""
 
@@ -169,8 +185,8 @@ def prepare_run(config: TrainConfig, overrides: Collection[str] = ()
     unknown = sorted(set(overrides) - set(RESUME_OVERRIDES))
     if unknown:
         raise ValueError(f"a resumed run cannot override {unknown}")
-    if config.resume:
-        run_dir = Path(config.resume)
+    if config.run.resume:
+        run_dir = Path(config.run.resume)
         _check_not_busy(run_dir)
         saved = run_dir / "config.json"
         if not saved.is_file() or not checkpoint_paths(run_dir):
@@ -180,18 +196,18 @@ def prepare_run(config: TrainConfig, overrides: Collection[str] = ()
             resumed = TrainConfig.from_json(saved.read_text())
         except ValueError as error:
             raise UsageError(f"--resume {run_dir}: {error}") from error
-        resumed = dataclasses.replace(resumed, resume=str(run_dir), run_dir=str(run_dir),
-                                      **{name: getattr(config, name) for name in overrides})
+        resumed = with_values(resumed, {"run.resume": str(run_dir), "run.run_dir": str(run_dir),
+                                        **{path: get_path(config, path) for path in overrides}})
         check_writable(run_dir)
         return resumed, run_dir, True
-    run_dir = Path(config.run_dir or os.path.join(
-        "runs", f"{config.task.replace(':', '_')}-{config.method}-{config.seed}"))
+    run_dir = Path(config.run.run_dir or os.path.join(
+        "runs", f"{config.env.task.replace(':', '_')}-{config.method}-{config.run.seed}"))
     _check_not_busy(run_dir)
     if checkpoint_paths(run_dir):
         raise UsageError(f"{run_dir} already holds a run; continue it with --resume {run_dir} "
                          "or pick another --run-dir")
     check_writable(run_dir)
-    return dataclasses.replace(config, run_dir=str(run_dir)), run_dir, False
+    return with_values(config, {"run.run_dir": str(run_dir)}), run_dir, False
 
 
 def _check_not_busy(run_dir: Path) -> None:
@@ -204,9 +220,9 @@ def _check_not_busy(run_dir: Path) -> None:
 def check_resume_budget(config: TrainConfig, run_dir: Path, state: Mapping[str, Any]) -> None:
     """A resumed run must have steps left: a finished one needs a larger --total-steps."""
     done = int(state["policy_steps"])
-    if state.get("finished") and config.total_steps <= done:
+    if state.get("finished") and config.run.total_steps <= done:
         raise UsageError(f"{run_dir} has finished its {done} policy steps; to train it on, "
                          f"resume with --total-steps N for an N above {done}")
-    if config.total_steps < done:
-        raise UsageError(f"--total-steps {config.total_steps}: {run_dir} has taken {done} "
+    if config.run.total_steps < done:
+        raise UsageError(f"--total-steps {config.run.total_steps}: {run_dir} has taken {done} "
                          "policy steps already; give a larger budget")

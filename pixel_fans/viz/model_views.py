@@ -28,12 +28,13 @@ def build_recorder(config: TrainConfig, spec: EnvSpec, run_dir: Path, model: FNV
                    recording_id: str | None = None) -> RerunRecorder | None:
     """The run's recorder from the Rerun flags (None with --no-rerun); `recording_id` as in
     `RerunRecorder` (a resumed run passes its first part's)."""
-    if config.no_rerun:
+    if not config.run.rerun:
         return None
-    save_path = Path(config.rerun_save) if config.rerun_save else run_dir / "recording.rrd"
+    save_path = Path(config.run.rerun_save) if config.run.rerun_save else run_dir / "recording.rrd"
     return RerunRecorder(
-        save_path=unused_path(save_path), spawn=config.rerun_spawn, connect=config.rerun_connect,
-        recording_name=f"{spec.task}-{config.method}-{config.seed}",
+        save_path=unused_path(save_path), spawn=config.run.rerun_spawn,
+        connect=config.run.rerun_connect,
+        recording_name=f"{spec.task}-{config.method}-{config.run.seed}",
         state_names=spec.state_names, theta_s_names=spec.theta_s_names,
         theta_r_names=spec.theta_r_names,
         latent_theta_s=model.dims.theta_s_dim if model is not None else 0,

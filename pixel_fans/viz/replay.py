@@ -15,7 +15,6 @@ and masks once at the start, so the default blueprint shows them where training 
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,6 +23,7 @@ import numpy as np
 
 from pixel_fans.agent.perception import change_point
 from pixel_fans.envs.base import NonStationaryEnv
+from pixel_fans.run.config import with_values
 from pixel_fans.run.evaluation import theta_vector, to_env_action
 from pixel_fans.run.restore import LoadedRun, RunDirError, load
 from pixel_fans.seeding import derive_seed
@@ -70,10 +70,10 @@ def replay(run_dir: Path, episodes: int = DEFAULT_EPISODES, out: Path | None = N
         raise ReplayError(f"--out {out}: the recording must be a .rrd file")
     loaded = load(Path(run_dir), device)
     model = loaded.agent.model
-    sinks = dataclasses.replace(loaded.config, no_rerun=False, rerun_save=str(out),
-                                rerun_spawn=False, rerun_connect=None)
+    sinks = with_values(loaded.config, {"run.rerun": True, "run.rerun_save": str(out),
+                                        "run.rerun_spawn": False, "run.rerun_connect": None})
     recorder = build_recorder(sinks, loaded.spec, run_dir, model)
-    assert recorder is not None  # no_rerun is off
+    assert recorder is not None  # run.rerun is on
     env = loaded.make_env()
     try:
         with recorder:
@@ -97,7 +97,7 @@ def _roll_out(loaded: LoadedRun, env: gym.Env, recorder: RerunRecorder, episodes
     successes: list[bool] = []
     for episode in range(episodes):
         obs, info = env.reset() if fresh else env.reset(
-            seed=derive_seed(loaded.config.seed, f"replay-{episode}"))
+            seed=derive_seed(loaded.config.run.seed, f"replay-{episode}"))
         percept = perception.observe(obs, np.zeros(spec.action_dim), 0.0, True, True)
         total, success, done = 0.0, False, False
         while not done:

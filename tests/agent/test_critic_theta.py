@@ -14,7 +14,7 @@ from pixel_fans.agent import SAC, ReplayBuffer, SACBatch, SACConfig
 from pixel_fans.bench.theta_use import theta_use
 from pixel_fans.envs import make_env
 from pixel_fans.run.cli import parse_config
-from pixel_fans.run.config import TrainConfig, preset_defaults
+from pixel_fans.run.config import preset_config, with_values
 from pixel_fans.run.loop import restore_trainer
 from pixel_fans.train import run
 
@@ -101,12 +101,12 @@ def test_held_critic_runs_resume_exactly_train_on_other_theta_and_are_measured_s
     held = dict(task=SYMBOLIC, pixels=False, critic_theta="held")
     run(debug_config(tmp_path, "straight", **held))
     run(debug_config(tmp_path, "halves", **held), stop_after=50)
-    run(TrainConfig(**{**preset_defaults("debug"), "resume": str(tmp_path / "halves")}))
+    run(with_values(preset_config("debug"), {"resume": str(tmp_path / "halves")}))
     assert metrics(tmp_path / "halves") == metrics(tmp_path / "straight")
     run(debug_config(tmp_path, "acting", task=SYMBOLIC, pixels=False))
     assert metrics(tmp_path / "acting") != metrics(tmp_path / "straight")
-    assert parse_config([]).critic_theta == "acting"
-    assert parse_config(["--critic-theta", "held"]).critic_theta == "held"
+    assert parse_config([]).policy.critic_theta == "acting"
+    assert parse_config(["--critic-theta", "held"]).policy.critic_theta == "held"
 
     # bench.theta_use gives a held run's critic the held θ it trained on
     result = theta_use(tmp_path / "straight", samples=256, seed=0)

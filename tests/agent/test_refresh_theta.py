@@ -7,7 +7,7 @@ import pytest
 import torch
 from run_helpers import debug_config, metrics
 
-from pixel_fans.run.config import TrainConfig, preset_defaults
+from pixel_fans.run.config import preset_config, with_values
 from pixel_fans.run.loop import Trainer
 from pixel_fans.seeding import seed_everything
 from pixel_fans.train import run
@@ -19,7 +19,7 @@ SYMBOLIC = "half_cheetah_wind_aep"
 def test_a_refresh_by_the_model_that_filled_the_replay_changes_nothing(
         tmp_path: Path, task: str, pixels: bool) -> None:
     config = debug_config(tmp_path, task=task, pixels=pixels)
-    seed_everything(config.seed)
+    seed_everything(config.run.seed)
     (tmp_path / "run").mkdir()
     trainer = Trainer(config, tmp_path / "run", torch.device("cpu"))
     try:
@@ -37,7 +37,7 @@ def test_refreshing_runs_resume_exactly_and_train_on_other_theta(tmp_path: Path)
     refreshing = dict(task=SYMBOLIC, pixels=False, refresh_theta_every=50)
     run(debug_config(tmp_path, "straight", **refreshing))
     run(debug_config(tmp_path, "halves", **refreshing), stop_after=50)
-    run(TrainConfig(**{**preset_defaults("debug"), "resume": str(tmp_path / "halves")}))
+    run(with_values(preset_config("debug"), {"resume": str(tmp_path / "halves")}))
     assert metrics(tmp_path / "halves") == metrics(tmp_path / "straight")
     run(debug_config(tmp_path, "stored_once", task=SYMBOLIC, pixels=False))
     assert metrics(tmp_path / "stored_once") != metrics(tmp_path / "straight")

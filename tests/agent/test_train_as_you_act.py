@@ -1,20 +1,19 @@
 """Train as you act: θ sizes from config, the θ chain and history a training window starts from,
 and the replay's θ relabelled by the model (real debug trainers on Half-Cheetah, real FN-VAE)."""
 
-import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
-from run_helpers import debug_config
+from run_helpers import debug_config, write_flat_config
 
 from pixel_fans.agent.perception import Perception
 from pixel_fans.agent.relabel import relabel_replay
 from pixel_fans.envs import make_env
 from pixel_fans.model import FNVAE
 from pixel_fans.model.training import burn_in_carry, chain_carry, to_model_batch
-from pixel_fans.run.config import TrainConfig, model_config, preset_defaults
+from pixel_fans.run.config import preset_config, with_values
 from pixel_fans.run.loop import Trainer
 from pixel_fans.seeding import seed_everything
 from pixel_fans.train import main, run
@@ -29,8 +28,8 @@ def test_theta_sizes_are_config_never_the_tasks_factor_count(preset: str) -> Non
     for task in CHEETAHS:
         env, spec = make_env(task, seed=0)
         env.close()
-        config = TrainConfig(**{**preset_defaults(preset), "task": task, "pixels": False})
-        dims = FNVAE(spec, model_config(config)).dims
+        config = with_values(preset_config(preset), {"task": task, "pixels": False})
+        dims = FNVAE(spec, config.model).dims
         sizes[task] = (dims.theta_s_dim, dims.theta_r_dim)
         assert sizes[task] != (len(spec.theta_s_names), len(spec.theta_r_names)), task
     assert len(set(sizes.values())) == 1, sizes
@@ -42,7 +41,7 @@ def initialised(tmp_path: Path):
     """A debug FANS-RL trainer on symbolic half_cheetah_wind_aep after model initialisation: its
     replay holds 3 random episodes with the θ the fitted model inferred while acting on them."""
     config = debug_config(tmp_path, task="half_cheetah_wind_aep", pixels=False, init_episodes=3)
-    seed_everything(config.seed)
+    seed_everything(config.run.seed)
     (tmp_path / "run").mkdir()
     trainer = Trainer(config, tmp_path / "run", CPU)
     trainer.initialise()
@@ -65,7 +64,7 @@ def test_the_posterior_trains_with_a_previous_theta_as_often_as_it_acts_with_one
                            0.0 if first else float(reward[slot - 1]), first, bool(change[slot]))
         assert perception.carry is not None
         acted.append(bool(perception.carry.has_prev[0]))
-    sample = replay.sample_sequences(512, trainer.config.sequence_length, trainer.rng)
+    sample = replay.sample_sequences(512, trainer.config.run.sequence_length, trainer.rng)
     with torch.no_grad():
         out, _ = model.observe(to_model_batch(sample, CPU), chain_carry(model, sample, CPU))
     trained = out.factors.tracks["s"].has_prev.float().mean().item()
@@ -82,7 +81,7 @@ def test_a_burnt_in_window_infers_what_acting_inferred(initialised: Trainer) -> 
     model.eval()
 
     def largest_gap(burn: int) -> float:
-        sample = trainer.replay.sample_sequences(64, trainer.config.sequence_length,
+        sample = trainer.replay.sample_sequences(64, trainer.config.run.sequence_length,
                                                  trainer.rng, burn)
         window, carry = burn_in_carry(model, to_model_batch(sample, CPU),
                                       chain_carry(model, sample, CPU), burn)
@@ -110,10 +109,7 @@ def test_a_run_saved_before_theta_sizes_were_config_is_refused_in_one_line(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     config = debug_config(tmp_path, task="half_cheetah_wind_aep", pixels=False, total_steps=60)
     run(config)
-    saved = tmp_path / "run" / "config.json"
-    values = json.loads(saved.read_text())
-    del values["theta_s_dim"], values["theta_r_dim"]  # as such runs wrote it
-    saved.write_text(json.dumps(values))
+    write_flat_config(tmp_path / "run", "theta_s_dim", "theta_r_dim")  # as such runs wrote it
     before = sorted(p.name for p in (tmp_path / "run").iterdir())
     capsys.readouterr()
     assert main(["--resume", str(tmp_path / "run"), "--total-steps", "120"]) == 2

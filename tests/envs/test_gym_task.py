@@ -146,11 +146,11 @@ if "StatefulDriftingGoal-v0" not in gym.registry:
 
 
 def test_a_stateful_gym_env_resumes_exactly(tmp_path: Path) -> None:
-    from pixel_fans.run.config import TrainConfig, preset_defaults
+    from pixel_fans.run.config import preset_config, with_values
 
     options = dict(task="gym:StatefulDriftingGoal-v0", method="oracle", init_episodes=2,
                    total_steps=200, eval_every=100, eval_episodes=2)
     run(debug_config(tmp_path, "straight", **options))
     run(debug_config(tmp_path, "halves", **options), stop_after=100)
-    run(TrainConfig(**{**preset_defaults("debug"), "resume": str(tmp_path / "halves")}))
+    run(with_values(preset_config("debug"), {"resume": str(tmp_path / "halves")}))
     assert metrics(tmp_path / "halves") == metrics(tmp_path / "straight")

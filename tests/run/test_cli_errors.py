@@ -9,7 +9,6 @@ too much to pay for every case.
 
 from __future__ import annotations
 
-import dataclasses
 import os
 import subprocess
 import sys
@@ -21,7 +20,7 @@ import pytest
 import torch
 
 from pixel_fans.run.cli import parse_config
-from pixel_fans.run.config import TrainConfig
+from pixel_fans.run.config import FLAT_NAMES, SWITCHES, leaf_fields
 from pixel_fans.train import main
 
 SYMBOLIC = "synthetic_fnmdp"
@@ -42,7 +41,7 @@ CASES: dict[str, Case] = {
     "image_size": Case(("--task", "sawyer_peg", "--pixels", "--image-size", "4"),
                        ("--image-size 4", "at least 8 px")),
     "frame_stack": Case(("--task", "sawyer_peg", "--pixels", "--frame-stack", "0"),
-                        ("--frame-stack must be at least 1, got 0",)),
+                        ("--frame-stack must be a positive number, got 0",)),
     "zero_budget": Case(("--task", SYMBOLIC, "--total-steps", "0"),
                         ("--total-steps must be a positive number, got 0",)),
     "negative_budget": Case(("--task", SYMBOLIC, "--total-steps", "-5"),
@@ -159,8 +158,11 @@ def test_help_lists_every_config_field_without_double_negations(
         main(["--help"])
     assert done.value.code == 0
     text = capsys.readouterr().out
-    assert "--no-no-" not in text
-    for field in dataclasses.fields(TrainConfig):
-        assert "--" + field.name.replace("_", "-") in text, field.name
-    assert parse_config(["--no-masks", "--no-rerun"]).no_masks is True
-    assert parse_config([]).no_masks is False
+    assert "--no-no-" not in text and ".no-no-" not in text
+    for path in leaf_fields():  # every SAC and FN-VAE hyper-parameter among them
+        assert "--" + path.replace("_", "-") in text, path
+    for name in [*FLAT_NAMES, *SWITCHES]:  # the flat config's flags, as aliases
+        assert "--" + name.replace("_", "-") in text, name
+    config = parse_config(["--no-masks", "--no-rerun"])
+    assert not config.model.learn_masks and not config.run.rerun
+    assert parse_config([]).model.learn_masks

@@ -5,7 +5,7 @@ from pathlib import Path
 import pytest
 from run_helpers import debug_config, metrics
 
-from pixel_fans.run.config import TrainConfig, preset_defaults
+from pixel_fans.run.config import preset_config, with_values
 from pixel_fans.run.loop import restore_trainer
 from pixel_fans.run.setup import UsageError, check_values
 from pixel_fans.train import run
@@ -19,7 +19,7 @@ def test_learning_rates_fall_by_the_factor_per_episode_and_resume_exactly(
     trainer, _ = restore_trainer(tmp_path / "straight", device="cpu")
     try:
         assert trainer.agent.updater is not None
-        episodes = trainer.episodes - trainer.config.init_episodes
+        episodes = trainer.episodes - trainer.config.run.init_episodes
         assert episodes >= 2
         groups = trainer.agent.updater.optimizer.param_groups
         for group in groups:
@@ -28,7 +28,7 @@ def test_learning_rates_fall_by_the_factor_per_episode_and_resume_exactly(
     finally:
         trainer.close()
     run(debug_config(tmp_path, "halves", model_lr_decay=0.5, **SYMBOLIC), stop_after=50)
-    run(TrainConfig(**{**preset_defaults("debug"), "resume": str(tmp_path / "halves")}))
+    run(with_values(preset_config("debug"), {"resume": str(tmp_path / "halves")}))
     assert metrics(tmp_path / "halves") == metrics(tmp_path / "straight")
     run(debug_config(tmp_path, "constant", **SYMBOLIC))
     assert metrics(tmp_path / "constant") != metrics(tmp_path / "straight")

@@ -28,7 +28,7 @@ import torch
 from rerun.chunk import RrdReader
 
 from pixel_fans.run.checkpoint import FORMAT_VERSION, checkpoint_paths, load_checkpoint, load_latest
-from pixel_fans.run.config import preset_defaults
+from pixel_fans.run.config import preset_config
 from pixel_fans.train import main
 from pixel_fans.viz.__main__ import find_recordings
 from pixel_fans.viz.screenshot import headless_viewer
@@ -96,7 +96,7 @@ def test_truncated_newest_checkpoint_falls_back_with_a_warning(finished_run: Pat
     with pytest.warns(UserWarning, match=r"step_000000220\.pt is unreadable .*falling back"):
         assert main(["--preset", "debug", "--resume", str(run_dir)]) == 0
     state, path = load_latest(run_dir)  # the run went on from step 200 and rewrote the end
-    assert path == newest and state["policy_steps"] == preset_defaults("debug")["total_steps"]
+    assert path == newest and state["policy_steps"] == preset_config("debug").run.total_steps
     assert [p.name for p in checkpoint_paths(run_dir)] == ["step_000000220.pt",
                                                            "step_000000200.pt"]
 

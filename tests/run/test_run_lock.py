@@ -61,7 +61,7 @@ def test_a_second_start_on_a_held_folder_is_refused_and_the_first_run_is_intact(
     _refused(run_dir, first, "--run-dir", str(run_dir), "--seed", "1", name="late")
     first.send_signal(signal.SIGINT)
     assert first.wait(timeout=120) == 130, log.read_text()
-    assert json.loads((run_dir / "config.json").read_text())["seed"] == 0
+    assert json.loads((run_dir / "config.json").read_text())["run"]["seed"] == 0
     assert len(read_provenance(run_dir)) == 1  # the refused starts wrote nothing
     state, _ = load_latest(run_dir)
     assert state["policy_steps"] >= 30

@@ -7,11 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from run_helpers import debug_config, metrics
+from run_helpers import debug_config, metrics, write_flat_config
 
 from pixel_fans.agent.inputs import PolicyInputs
 from pixel_fans.run.cli import parse_config
-from pixel_fans.run.config import TrainConfig, model_config, preset_defaults
+from pixel_fans.run.config import TrainConfig, preset_config, with_values
 from pixel_fans.run.loop import Trainer, restore_trainer
 from pixel_fans.seeding import seed_everything
 from pixel_fans.train import main, run
@@ -32,7 +32,7 @@ def test_pixel_sawyer_peg_writes_everything(tmp_path: Path) -> None:
     keys = {key for row in metrics(run_dir) for key in row}
     assert {"train/episode_return", "train/success", "eval/return", "loss/rec_obs",
             "sac/alpha"} <= keys
-    assert TrainConfig.from_json((run_dir / "config.json").read_text()).pixels is True
+    assert TrainConfig.from_json((run_dir / "config.json").read_text()).env.pixels is True
 
 
 @pytest.mark.parametrize("method", ["fans", "sac", "oracle"])
@@ -57,10 +57,10 @@ def test_task_options_reach_the_env_and_the_saved_config(tmp_path: Path) -> None
     run(debug_config(tmp_path, task=SYMBOLIC, method="sac", task_options="wind_scale=0.5",
                      total_steps=60, eval_every=0))
     trainer, _ = restore_trainer(tmp_path / "run", "cpu")  # built from config.json
-    assert trainer.config.task_options == "wind_scale=0.5"
+    assert trainer.config.env.task_options == "wind_scale=0.5"
     assert trainer.env.unwrapped.wind_scale == trainer.eval_env.unwrapped.wind_scale == 0.5
     trainer.close()
-    assert parse_config(["--task-options", "degree=0.3"]).task_options == "degree=0.3"
+    assert parse_config(["--task-options", "degree=0.3"]).env.task_options == "degree=0.3"
 
 
 def test_critic_grad_clip_reaches_sac_and_the_saved_config(tmp_path: Path) -> None:
@@ -70,7 +70,7 @@ def test_critic_grad_clip_reaches_sac_and_the_saved_config(tmp_path: Path) -> No
     assert trainer.agent.sac.config.critic_grad_clip == 10.0
     trainer.close()
     assert any("sac/critic_grad_norm" in row for row in metrics(tmp_path / "run"))
-    assert parse_config([]).critic_grad_clip == 0.0  # unclipped unless asked
+    assert parse_config([]).sac.critic_grad_clip == 0.0  # unclipped unless asked
 
 
 def test_input_clip_bounds_the_policy_inputs_and_older_runs_stay_unclipped(tmp_path: Path) -> None:
@@ -86,13 +86,10 @@ def test_input_clip_bounds_the_policy_inputs_and_older_runs_stay_unclipped(tmp_p
         return inputs(state[None], None, None, theta[None])[0]
 
     clipped = inputs_far_out()
-    assert parse_config([]).input_clip == 10.0
+    assert parse_config([]).policy.input_clip == 10.0
     assert np.allclose(clipped[:-1], 10.0) and np.isclose(clipped[-1], -10.0)
     # a run saved before the clip existed has no `input_clip` in its config: it resumes unclipped
-    saved = tmp_path / "run" / "config.json"
-    values = json.loads(saved.read_text())
-    del values["input_clip"]
-    saved.write_text(json.dumps(values))
+    write_flat_config(tmp_path / "run", "input_clip")
     unclipped = inputs_far_out()
     assert np.allclose(unclipped[:-1], 50.0, rtol=1e-4) and np.isclose(unclipped[-1], -50.0,
                                                                        rtol=1e-4)
@@ -102,7 +99,7 @@ def test_standardize_theta_gives_fans_the_initial_theta_at_unit_scale_and_resume
         tmp_path: Path) -> None:
     options = dict(task=SYMBOLIC, pixels=False, standardize_theta=True)
     config = debug_config(tmp_path, "straight", **options)
-    seed_everything(config.seed)
+    seed_everything(config.run.seed)
     (tmp_path / "initialised").mkdir()
     trainer = Trainer(config, tmp_path / "initialised", torch.device("cpu"))
     try:
@@ -119,11 +116,11 @@ def test_standardize_theta_gives_fans_the_initial_theta_at_unit_scale_and_resume
         trainer.close()
     run(config)
     run(debug_config(tmp_path, "halves", **options), stop_after=50)
-    run(TrainConfig(**{**preset_defaults("debug"), "resume": str(tmp_path / "halves")}))
+    run(with_values(preset_config("debug"), {"resume": str(tmp_path / "halves")}))
     assert metrics(tmp_path / "halves") == metrics(tmp_path / "straight")
     run(debug_config(tmp_path, "as_given", task=SYMBOLIC, pixels=False))
     assert metrics(tmp_path / "as_given") != metrics(tmp_path / "straight")
-    assert not parse_config([]).standardize_theta
+    assert not parse_config([]).policy.standardize_theta
 
 
 def test_policy_inputs_saved_before_theta_standardisation_take_theta_as_given(
@@ -158,14 +155,14 @@ def test_ablation_switches(tmp_path: Path, switch: str) -> None:
 def test_graph_learning_options_reach_the_model(tmp_path: Path, mask_gradient: str) -> None:
     config = debug_config(tmp_path, task=SYMBOLIC, pixels=False, total_steps=50, eval_every=0,
                           sparsity_weight=1.0, mask_warmup_updates=1, mask_gradient=mask_gradient)
-    model = model_config(config)
+    model = config.model
     assert (model.k_sparse, model.mask_warmup_steps, model.mask_gradient) == (
         1.0, 1, mask_gradient)
-    assert model.mask_anneal_steps == config.init_updates - 1  # the anneal follows the warm-up
+    assert model.mask_anneal_steps == config.run.init_updates - 1  # the anneal follows the warm-up
     run(config)
     sparse = [row["init/loss/sparse"] for row in metrics(tmp_path / "run")
               if "init/loss/sparse" in row]
-    assert len(sparse) == config.init_updates
+    assert len(sparse) == config.run.init_updates
     assert sparse[0] == 0.0 and all(value > 0 for value in sparse[1:])  # none in the warm-up
     assert (tmp_path / "run" / "graph.json").exists()
 
@@ -182,7 +179,7 @@ def test_resume_gives_the_same_metrics_as_a_straight_run(tmp_path: Path) -> None
     halves = debug_config(tmp_path, "halves", task=SYMBOLIC, pixels=False)
     run(halves, stop_after=50)
     assert len(metrics(tmp_path / "halves")) < len(metrics(tmp_path / "straight"))
-    run(TrainConfig(**{**preset_defaults("debug"), "resume": str(tmp_path / "halves")}))
+    run(with_values(preset_config("debug"), {"resume": str(tmp_path / "halves")}))
     assert metrics(tmp_path / "halves") == metrics(tmp_path / "straight")
 
 
@@ -203,7 +200,7 @@ def test_a_finished_run_trains_on_with_a_larger_budget(
     assert metrics(extended) == before  # refused: nothing appended
 
     assert main(["--resume", str(extended), "--total-steps", "200"]) == 0
-    assert TrainConfig.from_json((extended / "config.json").read_text()).total_steps == 200
+    assert TrainConfig.from_json((extended / "config.json").read_text()).run.total_steps == 200
     rows = metrics(extended)
     assert rows[:len(before)] == before and "final/return" in before[-1]
     # but for the first final row, the same metrics as a run given 200 steps from the start
@@ -213,7 +210,7 @@ def test_a_finished_run_trains_on_with_a_larger_budget(
 def test_cli_presets_and_flags() -> None:
     config = parse_config(["--preset", "debug", "--task", "sawyer_reach", "--symbolic",
                            "--total-steps", "7", "--no-rerun"])
-    assert (config.preset, config.task, config.pixels, config.total_steps) == (
+    assert (config.preset, config.env.task, config.env.pixels, config.run.total_steps) == (
         "debug", "sawyer_reach", False, 7)
-    assert config.image_size == preset_defaults("debug")["image_size"]
-    assert parse_config(["--pixels"]).pixels is True
+    assert config.env.image_size == preset_config("debug").env.image_size
+    assert parse_config(["--pixels"]).env.pixels is True

@@ -4,7 +4,6 @@ implies; no recording with --no-rerun; --rerun-spawn without a display; --replay
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
 import shutil
@@ -23,7 +22,7 @@ from pixel_fans.envs import make_env
 from pixel_fans.envs.registry import get_task
 from pixel_fans.envs.spec import EnvSpec
 from pixel_fans.model import FNVAE
-from pixel_fans.run.config import TrainConfig, model_config, preset_defaults
+from pixel_fans.run.config import TrainConfig, preset_config, with_values
 from pixel_fans.train import run
 from pixel_fans.viz import summarize
 from pixel_fans.viz.__main__ import main as viz_main
@@ -36,14 +35,14 @@ POSITIONS = ["positions/goal", "positions/end_effector", "positions/path"]
 
 
 def debug_config(run_dir: Path, **overrides: Any) -> TrainConfig:
-    return TrainConfig(**{**preset_defaults("debug"), "task": TASK, "pixels": True,
-                          "run_dir": str(run_dir), **overrides})
+    return with_values(preset_config("debug"), {"task": TASK, "pixels": True,
+                                                "run_dir": str(run_dir), **overrides})
 
 
 def short_config(run_dir: Path, **overrides: Any) -> TrainConfig:
     """One init episode, then policy steps up to the first logged view (mid-episode) and the
     final evaluation: for the runs that only check the sinks."""
-    every = preset_defaults("debug")["rerun_every"]
+    every = preset_config("debug").run.rerun_every
     return debug_config(run_dir, init_episodes=1, total_steps=every, eval_every=0, **overrides)
 
 
@@ -74,7 +73,8 @@ def expected_rows(config: TrainConfig, length: int) -> dict[str, Rows]:
     evaluations at the first episode end at or past each eval_every (all of total_steps when 0),
     and at the end unless the last episode end just had one.
     """
-    init, first, total = config.init_episodes * length, config.init_episodes, config.total_steps
+    first, total = config.run.init_episodes, config.run.total_steps
+    init = first * length
 
     def running(p: int) -> tuple[int, int]:
         return init + p, first + (p - 1) // length
@@ -82,9 +82,9 @@ def expected_rows(config: TrainConfig, length: int) -> dict[str, Rows]:
     def ended(p: int) -> tuple[int, int]:
         return init + p, first + p // length
 
-    logs = range(config.log_every, total + 1, config.log_every)
+    logs = range(config.run.log_every, total + 1, config.run.log_every)
     ends = range(length, total + 1, length)
-    period = config.eval_every or total
+    period = config.run.eval_every or total
     evaluations, next_eval = [], period
     for end in ends:
         if end >= next_eval:
@@ -94,8 +94,8 @@ def expected_rows(config: TrainConfig, length: int) -> dict[str, Rows]:
     if not evaluations or evaluations[-1] != total:
         evaluations.append(total)  # the final evaluation, unless the last episode end had one
     eval_points = [ended(p) for p in evaluations]
-    updates = config.init_updates // max(config.init_updates // 5, 1)
-    views = [running(p) for p in range(config.rerun_every, total + 1, config.rerun_every)]
+    updates = config.run.init_updates // max(config.run.init_updates // 5, 1)
+    views = [running(p) for p in range(config.run.rerun_every, total + 1, config.run.rerun_every)]
     return {
         "views": Rows.at(views),
         "theta": Rows.at(views + [running(p) for p in ends]),
@@ -149,10 +149,10 @@ def trained(tmp_path_factory: pytest.TempPathFactory) -> Trained:
     run_dir = tmp_path_factory.mktemp("viz_training") / "run"
     config = debug_config(run_dir, save_video=True)
     run(config)
-    env, spec = make_env(TASK, pixels=True, image_size=config.image_size,
-                         frame_stack=config.frame_stack)
+    env, spec = make_env(TASK, pixels=True, image_size=config.env.image_size,
+                         frame_stack=config.env.frame_stack)
     env.close()
-    dims = FNVAE(spec, model_config(config)).dims
+    dims = FNVAE(spec, config.model).dims
     return Trained(config, run_dir, spec, dims.theta_s_dim, dims.theta_r_dim)
 
 
@@ -169,7 +169,7 @@ def test_training_recording_holds_every_entity_at_the_configured_rows(trained: T
     for entity in trained.theta_entities():
         check_entity(summary, entity, want["theta"])
     for entity in FRAMES:
-        assert image_sizes(rrd, entity) == {(config.image_size, config.image_size)}, entity
+        assert image_sizes(rrd, entity) == {(config.env.image_size, config.env.image_size)}, entity
     logged = {key for line in (run_dir / "metrics.jsonl").read_text().splitlines()
               for key in json.loads(line)}
     losses = sorted(key for key in logged if key.startswith("loss/"))
@@ -203,7 +203,7 @@ def test_evaluation_video_reads_back(trained: Trained) -> None:
         frames.append(read[1])
     capture.release()
     assert len(frames) == spec.episode_length  # the first evaluation episode, every step
-    assert frames[0].shape == (config.image_size, config.image_size, 3)
+    assert frames[0].shape == (config.env.image_size, config.env.image_size, 3)
     assert np.stack(frames).std() > 10, "blank frames"
 
 
@@ -242,7 +242,7 @@ def test_replay_records_frames_reconstructions_predictions_and_theta(
     assert "no config.json" in capsys.readouterr().err
     other = tmp_path / "other"  # the checkpoints with a config whose model has other sizes
     shutil.copytree(run_dir / "checkpoints", other / "checkpoints")
-    bigger = dataclasses.replace(trained.config, latent_dim=trained.config.latent_dim + 1)
+    bigger = with_values(trained.config, {"latent_dim": trained.config.model.latent_dim + 1})
     (other / "config.json").write_text(bigger.to_json())
     assert viz_main(["--replay", str(other)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -263,8 +263,8 @@ def test_rerun_spawn_without_display_warns_once_and_finishes(tmp_path: Path) -> 
            if key not in ("DISPLAY", "WAYLAND_DISPLAY")}
     command = [sys.executable, "-m", "pixel_fans.train", "--preset", "debug", "--task", TASK,
                "--pixels", "--rerun-spawn", "--run-dir", str(run_dir),
-               "--init-episodes", str(config.init_episodes),
-               "--total-steps", str(config.total_steps), "--eval-every", "0"]
+               "--init-episodes", str(config.run.init_episodes),
+               "--total-steps", str(config.run.total_steps), "--eval-every", "0"]
     result = subprocess.run(command, env=env, capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr[-2000:]
     assert result.stderr.count("RuntimeWarning: rerun: --rerun-spawn needs a display") == 1, \

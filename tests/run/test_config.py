@@ -1,0 +1,145 @@
+"""The sectioned config: every value in config.json and under its flag, the flat flags as
+aliases, flat config files of earlier runs read as they were trained, and `--config FILE`."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import pytest
+from run_helpers import metrics
+
+from pixel_fans.model import FNVAEConfig
+from pixel_fans.run.cli import parse_config
+from pixel_fans.run.config import (
+    FLAT_NAMES,
+    SWITCHES,
+    TrainConfig,
+    get_path,
+    leaf_fields,
+    preset_config,
+    with_values,
+)
+from pixel_fans.train import main
+
+
+def _leaves(values: dict, prefix: str = "") -> set[str]:
+    found: set[str] = set()
+    for key, value in values.items():
+        path = f"{prefix}{key}"
+        found |= _leaves(value, f"{path}.") if isinstance(value, dict) else {path}
+    return found
+
+
+def test_config_json_holds_every_value_and_config_of_it_repeats_the_run(
+        cheetah_runs: Path, tmp_path: Path) -> None:
+    saved = cheetah_runs / "cheetah-fans" / "config.json"
+    values = json.loads(saved.read_text())
+    assert _leaves(values) == set(leaf_fields())
+    assert {f"model.{f.name}" for f in dataclasses.fields(FNVAEConfig)} <= _leaves(values)
+    again = tmp_path / "again"
+    assert main(["--config", str(saved), "--run-dir", str(again)]) == 0
+    assert metrics(again) == metrics(cheetah_runs / "cheetah-fans")
+    repeated = TrainConfig.from_json((again / "config.json").read_text())
+    assert repeated == with_values(TrainConfig.from_json(saved.read_text()),
+                                   {"run.run_dir": str(again)})
+
+
+def test_a_flag_beside_config_wins_and_run_dir_is_not_carried_over(cheetah_runs: Path) -> None:
+    saved = str(cheetah_runs / "cheetah-fans" / "config.json")
+    config = parse_config(["--config", saved, "--model.k-kl", "0.05", "--seed", "3"])
+    original = TrainConfig.from_json(Path(saved).read_text())
+    assert (config.model.k_kl, config.run.seed) == (0.05, 3)
+    assert config.run.run_dir is None and config.run.resume is None
+    assert with_values(config, {"model.k_kl": original.model.k_kl, "seed": 0,
+                                "run_dir": original.run.run_dir}) == original
+
+
+@pytest.mark.parametrize(("flat", "nested", "value"), [
+    ("--sac-batch", "--sac.batch-size", "7"),
+    ("--sparsity-weight", "--model.k-sparse", "0.5"),
+    ("--mask-warmup-updates", "--model.mask-warmup-steps", "10"),
+    ("--total-steps", "--run.total-steps", "99"),
+    ("--task", "--env.task", "half_cheetah_wind_aep"),
+    ("--critic-theta", "--policy.critic-theta", "held"),
+])
+def test_flat_flags_are_aliases_of_their_paths(flat: str, nested: str, value: str) -> None:
+    assert parse_config([flat, value]) == parse_config([nested, value])
+
+
+def test_switches_and_booleans_set_their_paths() -> None:
+    for name, (path, value) in SWITCHES.items():
+        assert get_path(parse_config(["--" + name.replace("_", "-")]), path) == value, name
+    assert parse_config(["--symbolic"]).env.pixels is False
+    assert parse_config(["--no-pixels"]) == parse_config(["--env.no-pixels"])
+    assert parse_config(["--model.no-learn-masks"]).model.learn_masks is False
+    assert parse_config(["--mixed-theta"]).model.mixed_theta_encoder is True
+    assert parse_config(["--model.cnn-filters", "8", "8", "16", "16", "32"]).model.cnn_filters \
+        == (8, 8, 16, 16, 32)
+
+
+def test_the_mask_anneal_follows_the_initialisation_unless_given() -> None:
+    assert preset_config("cpu").model.mask_anneal_steps == preset_config("cpu").run.init_updates
+    assert parse_config(["--init-updates", "50", "--mask-warmup-updates", "10"]) \
+        .model.mask_anneal_steps == 40
+    assert parse_config(["--init-updates", "50", "--model.mask-anneal-steps", "7"]) \
+        .model.mask_anneal_steps == 7
+
+
+def test_a_flat_config_file_reads_as_it_was_trained() -> None:
+    """config.json as runs wrote it before the sections: the flat names, the model from the
+    preset's base (tiny for debug) with the flat values and ablation switches over it."""
+    flat = {"task": "half_cheetah_wind_aep", "pixels": False, "method": "fans",
+            "preset": "debug", "seed": 2, "total_steps": 120, "init_updates": 3,
+            "latent_dim": 8, "theta_s_dim": 4, "theta_r_dim": 4, "sparsity_weight": 1.0,
+            "mask_warmup_updates": 1, "no_smoothness": True, "no_masks": False,
+            "no_sparsity": False, "no_compact": True, "no_rerun": True, "sac_batch": 32,
+            "critic_grad_clip": 10.0, "input_clip": 10.0, "mixed_theta": False,
+            "run_dir": "runs/old", "gone_field": 1}
+    config = TrainConfig.from_json(json.dumps(flat))
+    assert config.model == FNVAEConfig.tiny(latent_dim=8, k_sparse=1.0, k_smooth=0.0,
+                                            mask_warmup_steps=1, mask_anneal_steps=2)
+    assert (config.sac.batch_size, config.sac.critic_grad_clip) == (32, 10.0)
+    assert (config.policy.compact, config.run.rerun, config.run.seed) == (False, False, 2)
+    assert config.env.task == "half_cheetah_wind_aep" and config.run.run_dir == "runs/old"
+    del flat["input_clip"]  # saved before the clip existed: trained without it
+    assert TrainConfig.from_json(json.dumps(flat)).policy.input_clip == 0.0
+
+
+def test_every_flat_name_and_switch_reaches_a_path() -> None:
+    for name, path in FLAT_NAMES.items():
+        assert path in leaf_fields(), name
+    for name, (path, _) in SWITCHES.items():
+        assert path in leaf_fields(), name
+
+
+@pytest.mark.parametrize(("argv", "expected"), [
+    (["--config", "missing.json"], "--config missing.json: "),
+    (["--config", "bad.json"], "give a run's config.json"),
+    (["--preset", "debug", "--config", "x.json"], "drop one of them"),
+    (["--model.theta-s-dim", "0"], "theta sizes must be >= 1"),
+    (["--model.smoothness", "wavy"], "invalid choice: 'wavy'"),
+    (["--sac.gamma", "1.5", "--task", "synthetic_fnmdp"], "--sac.gamma must be in (0, 1]"),
+    (["--model.learning-rate", "0", "--task", "synthetic_fnmdp"],
+     "--model.learning-rate must be a positive number"),
+    (["--model.k-kl", "-1", "--task", "synthetic_fnmdp"], "--model.k-kl must be >= 0"),
+])
+def test_bad_config_values_are_one_line_errors(argv: list[str], expected: str, tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str],
+                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "bad.json").write_text('{"run": [1, 2')
+    try:
+        code = main([*argv, "--run-dir", str(tmp_path / "run")])
+    except SystemExit as exit_:  # argparse's own errors
+        code = int(exit_.code)  # type: ignore[arg-type]
+    err = capsys.readouterr().err
+    assert code == 2 and expected in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "run").exists()
+
+
+def test_resume_refuses_config(cheetah_runs: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    run_dir = cheetah_runs / "cheetah-fans"
+    code = main(["--resume", str(run_dir), "--config", str(run_dir / "config.json")])
+    assert code == 2 and "--config" in capsys.readouterr().err
