@@ -4,19 +4,21 @@ Everything that trains lives in `pixel_fans.run`; this file only turns a command
 `TrainConfig` (`run/cli.py`: flags over the preset's defaults over the dataclass defaults), hands
 the loop its Rerun sink (`viz`), and turns the errors a user can act on into one line on stderr
 (docs/troubleshooting.md lists them). Exit status: 0 done; 2 bad input or setup (flags, task, GL
-backend, run dir, resume target, a refused checkpoint); 3 training stopped on non-finite updates;
-130 / 143 SIGINT / SIGTERM (checkpoint written); 1 and a traceback only for a bug.
+backend, run dir, resume target, a refused checkpoint) or a run folder that stops taking writes
+(a full disk); 3 training stopped on non-finite updates; 130 / 143 SIGINT / SIGTERM (a
+checkpoint written once training started); 1 and a traceback only for a bug.
 """
 
 from __future__ import annotations
 
-import signal
 import sys
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from pixel_fans.run.cli import USAGE_ERROR, given_fields, parse_config
-from pixel_fans.run.config import TrainConfig, flag
+from pixel_fans.run.interrupts import StoppedAtOnce, stop_at_once
+
+if TYPE_CHECKING:
+    from pixel_fans.run.config import TrainConfig
 
 DIVERGED = 3
 
@@ -31,6 +33,17 @@ def run(config: TrainConfig, **options: Any) -> dict[str, float]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        with stop_at_once():  # a signal before training (torch's import included): one line
+            return _main(argv)
+    except StoppedAtOnce as interrupt:
+        return _fail(str(interrupt), interrupt.exit_code)
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    from pixel_fans.run.cli import USAGE_ERROR, given_fields, parse_config
+    from pixel_fans.run.config import flag
+
     config = parse_config(argv)
     from pixel_fans.run.setup import RESUME_OVERRIDES
 
@@ -44,9 +57,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _fail(f"error: {flags}: a resumed run keeps its saved config (only {allowed} "
                          "may be given with --resume); start a new run to change it",
                          USAGE_ERROR)
-    from pixel_fans.envs.rendering import RenderingUnavailable
+    from pixel_fans.envs.rendering import RenderingUnavailable, check_gl_environment
+
+    try:  # before MuJoCo's import, which refuses these with a traceback
+        check_gl_environment()
+    except RenderingUnavailable as error:
+        return _fail(f"error: {error}", USAGE_ERROR)
     from pixel_fans.run.checkpoint import NoCheckpoint, UnsafeCheckpoint
-    from pixel_fans.run.interrupts import EXIT_CODES, RunInterrupted
+    from pixel_fans.run.interrupts import RunInterrupted
     from pixel_fans.run.loop import TrainingDiverged
     from pixel_fans.run.setup import UsageError
 
@@ -60,9 +78,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _fail(f"error: {error}", DIVERGED)
     except RunInterrupted as interrupt:
         return _fail(str(interrupt), interrupt.exit_code)
-    except KeyboardInterrupt:  # a second Ctrl-C while the first one's checkpoint was pending
-        return _fail("interrupted twice: stopped at once, without a new checkpoint (the last "
-                     "one written is kept)", EXIT_CODES[signal.SIGINT])
     return 0
 
 

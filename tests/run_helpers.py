@@ -3,6 +3,9 @@
 import json
 from pathlib import Path
 
+import torch
+
+from pixel_fans.run.checkpoint import checkpoint_paths
 from pixel_fans.run.config import (
     FLAT_NAMES,
     SWITCHES,
@@ -38,6 +41,12 @@ def write_flat_config(run_dir: Path, *drop: str) -> None:
     for name in drop:
         del flat[name]
     (run_dir / "config.json").write_text(json.dumps(flat, indent=2))
+    for path in checkpoint_paths(run_dir):  # which then carried no identity, and the flat config
+        stored = torch.load(path, weights_only=True)
+        del stored["identity"]
+        stored["config"] = json.dumps(flat)
+        torch.save(stored, path)
+    (run_dir / "checkpoints" / "index.json").unlink()
 
 
 def metrics(run_dir: Path) -> list[dict]:

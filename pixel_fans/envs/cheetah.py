@@ -39,7 +39,7 @@ import numpy as np
 
 from pixel_fans.envs import schedules as sch
 from pixel_fans.envs.base import NonStationaryEnv
-from pixel_fans.envs.rendering import MujocoCamera, MujocoScene
+from pixel_fans.envs.rendering import MujocoCamera, MujocoScene, check_camera
 
 MODEL_PATH = os.path.join(os.path.dirname(gym.__file__), "envs", "mujoco", "assets",
                           "half_cheetah.xml")
@@ -134,6 +134,7 @@ class HalfCheetahTask(NonStationaryEnv):
         self._torso = self.model.body("torso").id
         self._init_qpos = self.data.qpos.copy()
         self._camera_name = camera or "track"
+        check_camera(self.model, self._camera_name)
         self._fast_render = fast_render
         self._cameras: dict[int, MujocoCamera] = {}
         self._disabled: int | None = None

@@ -14,6 +14,7 @@ import functools
 import importlib
 import inspect
 import json
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -214,12 +215,36 @@ def parse_task_options(task: str, text: str | None) -> dict[str, Any]:
                          "(--pixels, --image-size, --frame-stack, --camera, --seed), not a task "
                          "option")
     if not task.startswith(GYM_PREFIX):
-        allowed = get_task(task).options
-        unknown = sorted(set(options) - set(allowed))
+        entry = get_task(task)
+        unknown = sorted(set(options) - set(entry.options))
         if unknown:
             raise ValueError(f"--task-options: {task} has no option {', '.join(unknown)} "
-                             f"(its options: {', '.join(allowed)})")
+                             f"(its options: {', '.join(entry.options)})")
+        options = _typed_options(entry, options)
     return options
+
+
+def _typed_options(entry: TaskEntry, options: dict[str, Any]) -> dict[str, Any]:
+    """`options` checked against the types of the builder's defaults (an int where a float
+    goes becomes a float); a `ValueError` for a wrong type or a non-finite number."""
+    parameters = inspect.signature(_import_builder(entry)).parameters
+    typed: dict[str, Any] = {}
+    for key, value in options.items():
+        default = parameters[key].default if key in parameters else None
+        kind = type(default) if default not in (None, inspect.Parameter.empty) else None
+        number = isinstance(value, int | float) and not isinstance(value, bool)
+        if kind is float and number:
+            value = float(value)
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ValueError(f"--task-options {key}={value}: not a finite number")
+        if (kind is not None and not isinstance(value, kind)) or (
+                kind is int and isinstance(value, bool)):
+            wanted = {int: "an integer", float: "a number", bool: "true or false",
+                      str: "a string"}.get(kind, kind.__name__ if kind else "")
+            raise ValueError(f"--task-options {key}={value}: {entry.name}'s {key} takes "
+                             f"{wanted} (default {default})")
+        typed[key] = value
+    return typed
 
 
 def _import_builder(entry: TaskEntry) -> type:

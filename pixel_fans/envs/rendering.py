@@ -83,6 +83,27 @@ def select_gl_backend() -> str | None:
     return None
 
 
+MUJOCO_GL_VALUES = ("egl", "osmesa", "glfw", "glx", "", "enable", "enabled", "on", "true", "1",
+                    "disable", "disabled", "off", "false", "0")
+"""The MUJOCO_GL values MuJoCo 3 accepts on Linux (`mujoco/gl_context.py`)."""
+
+
+def check_gl_environment() -> None:
+    """`RenderingUnavailable` for a MUJOCO_GL that MuJoCo refuses at import, or a
+    PYOPENGL_PLATFORM that disagrees with it (MuJoCo's EGL and OSMesa contexts need them to
+    match): said before any env is built."""
+    backend = os.environ.get("MUJOCO_GL", "").lower().strip()
+    if backend not in MUJOCO_GL_VALUES:
+        raise RenderingUnavailable(
+            f"MUJOCO_GL={backend} is not a MuJoCo GL backend; set it to egl or osmesa (or unset "
+            "it to let pixel_fans choose)")
+    platform = os.environ.get("PYOPENGL_PLATFORM", "").lower().strip()
+    if backend in GL_BACKENDS and platform and platform != backend:
+        raise RenderingUnavailable(
+            f"MUJOCO_GL={backend} but PYOPENGL_PLATFORM={platform}: MuJoCo's {backend} context "
+            f"needs them to match; set PYOPENGL_PLATFORM={backend} or unset it")
+
+
 def _unavailable_message(error: Exception) -> str:
     """One line: the backend tried, why it failed, the Debian package of each backend."""
     backend = os.environ.get("MUJOCO_GL")
@@ -133,6 +154,18 @@ def probe_offscreen() -> None:
         camera.render(mujoco.MjData(model))
     finally:
         camera.close()
+
+
+def check_camera(model: mujoco.MjModel, camera: str | int) -> None:
+    """A `ValueError` naming the scene's cameras where `camera` (a name) is not one of them:
+    told when the env is built, not at its first pixel observation."""
+    import mujoco
+
+    if isinstance(camera, str) and mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA,
+                                                     camera) < 0:
+        names = [model.camera(index).name for index in range(model.ncam)]
+        raise ValueError(f"camera {camera!r} is not in the scene; its cameras: "
+                         f"{', '.join(names) or 'none'} (or leave --camera out)")
 
 
 class MujocoCamera:

@@ -61,7 +61,7 @@ from metaworld.env_dict import ALL_V3_ENVIRONMENTS
 
 from pixel_fans.envs import schedules as sch
 from pixel_fans.envs.base import NonStationaryEnv
-from pixel_fans.envs.rendering import MujocoCamera, MujocoScene
+from pixel_fans.envs.rendering import MujocoCamera, MujocoScene, check_camera
 
 GOAL_NAMES = ("goal_x", "goal_y", "goal_z")
 FLIPPED_CAMERAS = ("corner", "corner2", "corner3", "corner4")
@@ -152,6 +152,7 @@ class _SawyerTask(NonStationaryEnv):
         self._obs = np.zeros(39)
         self._goal = np.zeros(3)
         self._camera_name = camera or self.default_camera
+        check_camera(self._mw.model, self._camera_name)
         self._fast_render = fast_render
         self._camera: MujocoCamera | None = None
         self.state_names = _state_names(obj)

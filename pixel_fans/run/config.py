@@ -18,6 +18,7 @@ back, and also the flat config.json of runs saved before the sections existed.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import types
 import typing
@@ -160,7 +161,9 @@ class TrainConfig:
         """A saved config, sectioned or flat (saved before the sections existed); a
         `ValueError` for a run whose FN-VAE sized θ by the task's true factors (saved before θ
         sizes were configuration), which this version cannot rebuild."""
-        values: dict[str, Any] = json.loads(text)
+        values = json.loads(text)
+        if not isinstance(values, dict):
+            raise ValueError("not a pixel_fans config (not a JSON object)")
         if not isinstance(values.get("run"), dict):
             return from_flat(values)
         return _build(cls, values)
@@ -246,7 +249,10 @@ def with_values(config: TrainConfig, values: Mapping[str, Any]) -> TrainConfig:
 def _replace_paths(config: TrainConfig, paths: Mapping[str, Any]) -> TrainConfig:
     sections: dict[str, dict[str, Any]] = {}
     top: dict[str, Any] = {}
+    leaves = leaf_fields()
     for path, value in paths.items():
+        if path in leaves:
+            value = checked_value(path, value, leaves[path][2])
         section, _, name = path.partition(".")
         if not name:
             top[section] = value
@@ -262,6 +268,8 @@ def _replace_paths(config: TrainConfig, paths: Mapping[str, Any]) -> TrainConfig
 def from_flat(values: Mapping[str, Any]) -> TrainConfig:
     """A config saved flat (before the sections) as this version spells it: the values it
     holds over the preset's model base and the dataclass defaults, as it was built then."""
+    if "task" not in values or "method" not in values:
+        raise ValueError("not a pixel_fans config (it has no task and method)")
     if "theta_s_dim" not in values and (values.get("method") == "fans"
                                         or values.get("pixels") is not False):
         raise ValueError("this run was saved before θ sizes were configuration: its FN-VAE "
@@ -277,21 +285,61 @@ def from_flat(values: Mapping[str, Any]) -> TrainConfig:
     return with_values(base, {**known, **switches, "model.mask_anneal_steps": None})
 
 
-def _build(cls: type, values: Mapping[str, Any]) -> Any:
-    """`cls` from a JSON object: nested sections built likewise, lists back to tuples, keys
-    this version does not know skipped, missing ones at their defaults."""
+def _build(cls: type, values: Mapping[str, Any], prefix: str = "") -> Any:
+    """`cls` from a JSON object: nested sections built likewise, each value checked against
+    its field's type, keys this version does not know skipped, missing ones at their
+    defaults."""
     hints = typing.get_type_hints(cls)
     kwargs: dict[str, Any] = {}
     for item in dataclasses.fields(cls):
         if item.name not in values:
             continue
-        value, kind = values[item.name], hints[item.name]
-        if dataclasses.is_dataclass(kind) and isinstance(value, dict):
-            value = _build(kind, value)  # type: ignore[arg-type]
-        elif isinstance(value, list):
-            value = tuple(value)
-        kwargs[item.name] = value
+        value, kind, path = values[item.name], hints[item.name], prefix + item.name
+        if dataclasses.is_dataclass(kind):
+            if not isinstance(value, dict):
+                raise ValueError(f"{path} is {value!r}, expected a section of values")
+            kwargs[item.name] = _build(kind, value, f"{path}.")  # type: ignore[arg-type]
+        else:
+            kwargs[item.name] = checked_value(path, value, kind)
     return cls(**kwargs)
+
+
+def checked_value(path: str, value: Any, annotation: Any) -> Any:
+    """`value` as the field at `path` holds it (an int where a float goes becomes a float, a
+    list a tuple), or a `ValueError` that names the path and what it takes."""
+    if is_optional(annotation):
+        if value is None:
+            return None
+        annotation = next(arg for arg in typing.get_args(annotation) if arg is not type(None))
+    origin = typing.get_origin(annotation)
+    if origin is typing.Literal:
+        if value in typing.get_args(annotation):
+            return value
+        expected = "one of " + ", ".join(map(str, typing.get_args(annotation)))
+    elif origin is tuple:
+        inner = typing.get_args(annotation)[0]
+        if isinstance(value, list | tuple) and value:
+            return tuple(checked_value(path, item, inner) for item in value)
+        expected = f"a list of {inner.__name__}"
+    elif annotation is bool:
+        if isinstance(value, bool):
+            return value
+        expected = "true or false"
+    elif annotation is int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+        expected = "an integer"
+    elif annotation is float:
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            return float(value)
+        expected = "a number"
+    elif annotation is str:
+        if isinstance(value, str):
+            return value
+        expected = "a string"
+    else:
+        return value
+    raise ValueError(f"{path} is {value!r}, expected {expected}")
 
 
 def leaf_fields() -> dict[str, tuple[type, dataclasses.Field[Any], Any]]:
@@ -328,6 +376,21 @@ def flag(path: str) -> str:
 def is_optional(annotation: Any) -> bool:
     return (typing.get_origin(annotation) in (typing.Union, types.UnionType)
             and type(None) in typing.get_args(annotation))
+
+
+NOT_HASHED = ("run.total_steps", "run.device", "run.threads", "run.rerun_spawn",
+              "run.rerun_connect", "env.env_module", "run.run_dir", "run.resume")
+"""What a resumed run may be given (its budget, where and how it runs, the module that registers
+its gym id) and the folder's path: left out of `config_hash`."""
+
+
+def config_hash(config: TrainConfig) -> str:
+    """A digest of everything in `config` that makes the run what it is (not `NOT_HASHED`)."""
+    values = dataclasses.asdict(config)
+    for path in NOT_HASHED:
+        section, name = path.split(".")
+        values[section][name] = None
+    return hashlib.sha256(json.dumps(values, sort_keys=True).encode()).hexdigest()[:16]
 
 
 def save_config(config: TrainConfig, run_dir: Path) -> None:

@@ -1,4 +1,9 @@
-"""SIGINT / SIGTERM become a request to stop at the end of the step in flight."""
+"""SIGINT / SIGTERM: before training, a stop at once; during it, a request to stop at the end of
+the step in flight; a second one while that request is pending, a stop at once.
+
+Each ends `python -m pixel_fans.train` with one line that says which signal came and when, and
+exit status 128 + the signal (130, 143).
+"""
 
 from __future__ import annotations
 
@@ -18,6 +23,34 @@ class RunInterrupted(Exception):
         self.exit_code = exit_code
 
 
+class StoppedAtOnce(Exception):
+    """A signal that could not wait for a checkpoint: during set-up (`stop_at_once`) or a second
+    one while the first one's was pending (`stop_on_signals`)."""
+
+    def __init__(self, sig: signal.Signals, pending: bool) -> None:
+        what = ("a second time: stopped at once, without a new checkpoint (the last one "
+                "written is kept)") if pending else (
+            "during set-up, before training started: nothing to resume; run the same command "
+            "again")
+        super().__init__(f"{sig.name} {what}")
+        self.exit_code = EXIT_CODES[sig]
+
+
+@contextmanager
+def stop_at_once() -> Iterator[None]:
+    """Within the block, SIGINT / SIGTERM raise `StoppedAtOnce` (restored after): so that a
+    signal during set-up ends the command with its message, not a traceback or silence."""
+    def handler(signum: int, frame: FrameType | None) -> None:
+        raise StoppedAtOnce(signal.Signals(signum), pending=False)
+
+    previous = {sig: signal.signal(sig, handler) for sig in EXIT_CODES}
+    try:
+        yield
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+
+
 class StopRequest:
     """Set by the signal handlers; the training loop checks it after each env step."""
 
@@ -32,16 +65,15 @@ class StopRequest:
 def stop_on_signals() -> Iterator[StopRequest]:
     """Within the block, SIGINT / SIGTERM set the request instead of raising (restored after).
 
-    A second signal of the same kind raises KeyboardInterrupt / SystemExit at once, for a user who
-    does not want to wait for the checkpoint.
+    A second signal raises `StoppedAtOnce`, for a user who does not want to wait for the
+    checkpoint.
     """
     request = StopRequest()
     previous = {sig: signal.getsignal(sig) for sig in EXIT_CODES}
 
     def handler(signum: int, frame: FrameType | None) -> None:
         if request.signal is not None:
-            raise KeyboardInterrupt if signum == signal.SIGINT else SystemExit(EXIT_CODES[
-                signal.Signals(signum)])
+            raise StoppedAtOnce(signal.Signals(signum), pending=True)
         request.signal = signal.Signals(signum)
 
     for sig in EXIT_CODES:

@@ -11,6 +11,7 @@ A `Sink` is whatever else records the run; the Rerun recording (`viz/model_views
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import sys
@@ -100,12 +101,14 @@ class RunLogger:
     """Writes metric rows to RUN_DIR/metrics.jsonl, a progress line, and an optional sink."""
 
     def __init__(self, run_dir: Path, total_steps: int, sink: Sink | None = None,
-                 stream: IO[str] | None = None) -> None:
+                 stream: IO[str] | None = None, append: bool = True) -> None:
+        """`append`: continue metrics.jsonl (a resumed run); False starts it anew (a new run,
+        over what a start that never reached its first checkpoint left)."""
         self.total_steps = total_steps
         self.sink = sink
         self._stream = stream if stream is not None else sys.stderr
         path = run_dir / METRICS_FILE
-        self._file = open(path, "a", encoding="utf-8")  # noqa: SIM115
+        self._file = open(path, "a" if append else "w", encoding="utf-8")  # noqa: SIM115
         if _ends_mid_line(path):
             # A crash cut the last row short: keep it as it is and start the next on a new line,
             # so the rows appended by a resumed run stay readable.
@@ -185,7 +188,8 @@ class RunLogger:
     def close(self) -> None:
         """Flush and close the metrics file and the sink (idempotent)."""
         if not self._file.closed:
-            self._file.close()
+            with contextlib.suppress(OSError):  # a full disk: its rows are lost, the error told
+                self._file.close()
         if self.sink is not None:
             self.sink.close()
             self.sink = None

@@ -21,6 +21,8 @@ is the run's).
 
 from __future__ import annotations
 
+import dataclasses
+import errno
 import warnings
 from collections.abc import Collection, Sequence
 from pathlib import Path
@@ -33,17 +35,26 @@ from pixel_fans.agent import Agent, Percept, ReplayBuffer, change_point
 from pixel_fans.envs.process import load_process_state, process_state
 from pixel_fans.envs.schedules import restore_rng, rng_state
 from pixel_fans.model.training import to_model_batch
-from pixel_fans.run.checkpoint import checkpoint_paths, load_latest, save_checkpoint
-from pixel_fans.run.config import TrainConfig, agent_config, save_config
+from pixel_fans.run.checkpoint import (
+    RunIdentity,
+    checkpoint_paths,
+    load_latest,
+    new_run_id,
+    run_id_of,
+    save_checkpoint,
+)
+from pixel_fans.run.config import TrainConfig, agent_config, config_hash, save_config
 from pixel_fans.run.evaluation import EvaluationStopped, evaluate, theta_vector, to_env_action
 from pixel_fans.run.interrupts import EXIT_CODES, RunInterrupted, StopRequest, stop_on_signals
 from pixel_fans.run.lock import RunFolderBusy, RunFolderLock
 from pixel_fans.run.logger import RunLogger, SinkFactory, combined
 from pixel_fans.run.progress import GoalDistances, PhaseProgress
 from pixel_fans.run.provenance import record_provenance
-from pixel_fans.run.restore import load_config, misfit_error, set_threads
+from pixel_fans.run.restore import foreign_check, load_config, misfit_error, set_threads
 from pixel_fans.run.setup import (
     UsageError,
+    check_fits,
+    check_folder,
     check_rendering,
     check_resume_budget,
     check_values,
@@ -88,6 +99,9 @@ class Trainer:
         self.replay = self.agent.replay_buffer(config.run.replay_size)
         self.eval_perception = self.agent.new_perception()
         self.rng = np.random.default_rng(derive_seed(config.run.seed, "trainer"))
+        self.identity = RunIdentity(run_id_of(run_dir) or new_run_id(), config.env.task,
+                                    config.method, config_hash(config))
+        """What this run's checkpoints carry (a new run id unless the folder names one)."""
         self.step = 0
         self.policy_steps = 0
         self.episodes = 0
@@ -396,7 +410,7 @@ class Trainer:
     def save(self, mid_episode: bool, finished: bool = False) -> Path:
         """A checkpoint; `finished` marks the one written after the final evaluation."""
         return save_checkpoint(self.run_dir, self.step, self.payload(mid_episode, finished),
-                               self.config.run.keep_checkpoints)
+                               self.config.run.keep_checkpoints, self.identity)
 
     def restore(self, state: dict[str, Any]) -> None:
         for name in ("step", "policy_steps", "episodes", "next_checkpoint",
@@ -426,7 +440,7 @@ def restore_trainer(run_dir: Path, device: str = "auto") -> tuple[Trainer, Path]
     Raises as `load` does.
     """
     config = load_config(run_dir)
-    state, checkpoint = load_latest(run_dir)
+    state, checkpoint = load_latest(run_dir, foreign_check(run_dir, config))
     set_threads(config)
     trainer = Trainer(config, run_dir, resolve_device(device))
     try:
@@ -458,20 +472,26 @@ def run(config: TrainConfig, *, stop_after: int | None = None,
     if config.run.threads > 0:
         torch.set_num_threads(config.run.threads)
     seed_everything(config.run.seed)
-    trainer = Trainer(config, run_dir, device)
+    try:
+        trainer = Trainer(config, run_dir, device)
+    except MemoryError as error:  # numpy refuses arrays beyond the address space at once
+        raise UsageError(f"the run does not fit in memory ({error}); lower --replay-size or "
+                         "--image-size") from error
     lock: RunFolderLock | None = None
     try:
+        check_fits(config, trainer.spec, trainer.replay.nbytes)
         check_rendering(trainer.spec)
         try:  # taken before anything is written, and the folder checked again under it
             lock = RunFolderLock(run_dir)
         except (RunFolderBusy, OSError) as error:
             raise UsageError(str(error)) from error
-        if not resuming and checkpoint_paths(run_dir):
-            raise UsageError(f"{run_dir} already holds a run; continue it with --resume "
-                             f"{run_dir} or pick another --run-dir")
+        check_folder(run_dir, fresh=not resuming)
         state = None
         if resuming:
-            state, path = load_latest(run_dir)
+            state, path = load_latest(run_dir, foreign_check(run_dir, config))
+            stored_id = (state.get("identity") or {}).get("run_id")
+            if stored_id:  # checkpoints/index.json lost: the run's id is in its checkpoints
+                trainer.identity = dataclasses.replace(trainer.identity, run_id=stored_id)
             check_resume_budget(config, run_dir, state)
             if resume_overrides:
                 save_config(config, run_dir)
@@ -485,7 +505,8 @@ def run(config: TrainConfig, *, stop_after: int | None = None,
                               state.get("recording_id") if state else None)
                  if sink_factory else None,
                  TensorBoardSink(run_dir) if config.run.tensorboard else None]
-        trainer.logger = RunLogger(run_dir, config.run.total_steps, combined(sinks))
+        trainer.logger = RunLogger(run_dir, config.run.total_steps, combined(sinks),
+                                   append=resuming)
         options = f" [{config.env.task_options}]" if config.env.task_options else ""
         print(f"pixel_fans: {config.env.task}{options} "
               f"({'pixels' if trainer.spec.pixels else 'symbolic'}), "
@@ -518,10 +539,28 @@ def run(config: TrainConfig, *, stop_after: int | None = None,
             print(f"pixel_fans: done, {trainer.step} env steps; {shown}; run dir {run_dir}",
                   flush=True)
             return summary
+    except OSError as error:
+        if error.errno not in UNWRITABLE:
+            raise
+        raise UsageError(unwritable_message(run_dir, error)) from error
     finally:
         trainer.close()
         if lock is not None:
             lock.release()
+
+
+UNWRITABLE = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS, errno.EACCES, errno.EPERM)
+"""Errors of a run folder that stops taking writes mid-run (a full disk, a lost mount)."""
+
+
+def unwritable_message(run_dir: Path, error: OSError) -> str:
+    """What a run stopped by an unwritable folder left, and how to go on."""
+    where = f"{error.filename}" if error.filename else str(run_dir)
+    kept = checkpoint_paths(run_dir)
+    then = (f"its last checkpoint {kept[0].name} is kept: free space and continue with "
+            f"--resume {run_dir}") if kept else (
+        "it had no checkpoint yet: free space and run the same command again")
+    return f"cannot write {where} ({error.strerror or error}); {then}"
 
 
 __all__ = ["RunInterrupted", "Trainer", "TrainingDiverged", "run"]

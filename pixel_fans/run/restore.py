@@ -9,16 +9,18 @@ rollout of one checkpoint repeats exactly. `run.loop.restore_trainer` rebuilds t
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import torch
 
 from pixel_fans.agent import Agent
 from pixel_fans.envs.spec import EnvSpec
-from pixel_fans.run.checkpoint import load_latest
-from pixel_fans.run.config import TrainConfig, agent_config
+from pixel_fans.run.checkpoint import ForeignCheck, load_latest, run_id_of
+from pixel_fans.run.config import TrainConfig, agent_config, config_hash
 from pixel_fans.run.setup import make_run_env, resolve_device
 
 
@@ -42,6 +44,29 @@ class LoadedRun:
         return make_run_env(self.config, "eval")[0]
 
 
+def foreign_check(run_dir: Path, config: TrainConfig) -> ForeignCheck:
+    """Why a checkpoint found in `run_dir` is not the run's of `config`: another run id than
+    checkpoints/index.json names, another task or method, or a config that differs beyond what a
+    resume may change (`config.NOT_HASHED`). Checkpoints made before identities pass."""
+    run_id, own_hash = run_id_of(run_dir), config_hash(config)
+
+    def foreign(state: Mapping[str, Any]) -> str | None:
+        stored = state.get("identity")
+        if not isinstance(stored, Mapping):
+            return None
+        expected = {"run_id": run_id, "task": config.env.task, "method": config.method}
+        for name, value in expected.items():
+            if value is not None and stored.get(name) != value:
+                return f"its {name.replace('_', ' ')} is {stored.get(name)!r}, not {value!r}"
+        try:
+            theirs = config_hash(TrainConfig.from_json(str(state["config"])))
+        except (KeyError, TypeError, ValueError):
+            return "its config is unreadable"
+        return None if theirs == own_hash else "it was trained with another config"
+
+    return foreign
+
+
 def load_config(run_dir: Path) -> TrainConfig:
     """The run's resolved config; RunDirError when RUN_DIR holds none."""
     path = run_dir / "config.json"
@@ -61,7 +86,7 @@ def load(run_dir: Path | str, device: str = "auto") -> LoadedRun:
     """
     run_dir = Path(run_dir)
     config = load_config(run_dir)
-    state, checkpoint = load_latest(run_dir)
+    state, checkpoint = load_latest(run_dir, foreign_check(run_dir, config))
     set_threads(config)
     env, spec = make_run_env(config, "eval")
     env.close()

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import errno
 import importlib
+import math
 import os
 import sys
 import tempfile
@@ -31,7 +32,8 @@ from pixel_fans.envs.registry import (
 from pixel_fans.envs.rendering import RenderingUnavailable, probe_offscreen
 from pixel_fans.envs.spec import EnvSpec
 from pixel_fans.run.checkpoint import checkpoint_paths
-from pixel_fans.run.config import TrainConfig, flag, get_path, with_values
+from pixel_fans.run.config import TrainConfig, flag, get_path, leaf_fields, with_values
+from pixel_fans.run.folder import FolderRefused, check_contained, check_fresh
 from pixel_fans.run.lock import RunFolderBusy, check_not_busy
 from pixel_fans.run.tensorboard import TensorBoardUnavailable
 from pixel_fans.run.tensorboard import check_available as check_tensorboard
@@ -95,6 +97,11 @@ NON_NEGATIVE = ("run.start_steps", "run.eval_every", "run.threads", "run.refresh
 """Config values that may be 0 (weights, clips, schedules that 0 turns off) but not below."""
 
 
+MAX_SEED = 2**32 - 1
+"""Seeds numpy's, torch's and Python's generators all take."""
+MAX_THREADS_PER_CORE = 4
+
+
 def check_values(config: TrainConfig, pixels: bool) -> None:
     """Budgets, sizes and counts that cannot work, and sinks that cannot be written."""
     if config.run.tensorboard:
@@ -102,6 +109,16 @@ def check_values(config: TrainConfig, pixels: bool) -> None:
             check_tensorboard()
         except TensorBoardUnavailable as error:
             raise UsageError(str(error)) from error
+    for path in leaf_fields():
+        value = get_path(config, path)
+        if isinstance(value, float) and not math.isfinite(value):
+            raise UsageError(f"{flag(path)} {value}: give a finite number")
+    if not 0 <= config.run.seed <= MAX_SEED:
+        raise UsageError(f"--seed {config.run.seed}: give a seed from 0 to {MAX_SEED}")
+    cores = os.cpu_count() or 1
+    if config.run.threads > MAX_THREADS_PER_CORE * cores:
+        raise UsageError(f"--threads {config.run.threads}: this machine has {cores} cores; give "
+                         f"at most {MAX_THREADS_PER_CORE * cores} (0: torch's default)")
     for path in POSITIVE:
         value = get_path(config, path)
         if not value > 0:
@@ -131,6 +148,30 @@ def check_values(config: TrainConfig, pixels: bool) -> None:
             importlib.import_module(config.env.env_module)
         except ImportError as error:
             raise UsageError(f"--env-module {config.env.env_module}: {error}") from error
+
+
+def check_fits(config: TrainConfig, spec: EnvSpec, replay_bytes: int) -> None:
+    """What needs the env: model windows within an episode, a replay within the memory free."""
+    longest = spec.episode_length
+    if config.run.sequence_length > longest:
+        raise UsageError(f"--sequence-length {config.run.sequence_length} is longer than an "
+                         f"episode of {spec.task} ({longest} steps); give at most {longest}")
+    free = available_memory()
+    if free is not None and replay_bytes > free:
+        raise UsageError(f"the replay of --replay-size {config.run.replay_size} takes "
+                         f"{replay_bytes / 2**30:.1f} GiB, more than the {free / 2**30:.1f} GiB "
+                         "of memory free; lower --replay-size (or --image-size)")
+
+
+def available_memory() -> int | None:
+    """Bytes of memory free for a new allocation (Linux's MemAvailable), None where unknown."""
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
 
 
 def check_writable(folder: Path) -> None:
@@ -170,9 +211,10 @@ def check_rendering(spec: EnvSpec) -> None:
 
 
 RESUME_OVERRIDES = ("run.total_steps", "run.device", "run.threads", "run.rerun_spawn",
-                    "run.rerun_connect")
+                    "run.rerun_connect", "env.env_module")
 """The config fields a resumed run may take from the command line instead of its saved config:
-its budget, and where and how it runs."""
+its budget, and where and how it runs; `--env-module` only as the saved config names it (so
+that a resume runs no code its command line did not name)."""
 
 
 def prepare_run(config: TrainConfig, overrides: Collection[str] = ()
@@ -188,6 +230,7 @@ def prepare_run(config: TrainConfig, overrides: Collection[str] = ()
     if config.run.resume:
         run_dir = Path(config.run.resume)
         _check_not_busy(run_dir)
+        check_folder(run_dir, fresh=False)
         saved = run_dir / "config.json"
         if not saved.is_file() or not checkpoint_paths(run_dir):
             raise UsageError(f"--resume {run_dir}: no run there (it needs config.json and "
@@ -196,6 +239,10 @@ def prepare_run(config: TrainConfig, overrides: Collection[str] = ()
             resumed = TrainConfig.from_json(saved.read_text())
         except ValueError as error:
             raise UsageError(f"--resume {run_dir}: {error}") from error
+        module = resumed.env.env_module
+        if module and module != config.env.env_module:
+            raise UsageError(f"--resume {run_dir}: its config imports {module} (--env-module); "
+                             f"resume with --env-module {module} to allow that code to run")
         resumed = with_values(resumed, {"run.resume": str(run_dir), "run.run_dir": str(run_dir),
                                         **{path: get_path(config, path) for path in overrides}})
         check_writable(run_dir)
@@ -203,18 +250,33 @@ def prepare_run(config: TrainConfig, overrides: Collection[str] = ()
     run_dir = Path(config.run.run_dir or os.path.join(
         "runs", f"{config.env.task.replace(':', '_')}-{config.method}-{config.run.seed}"))
     _check_not_busy(run_dir)
-    if checkpoint_paths(run_dir):
-        raise UsageError(f"{run_dir} already holds a run; continue it with --resume {run_dir} "
-                         "or pick another --run-dir")
+    check_folder(run_dir, fresh=True)
     check_writable(run_dir)
     return with_values(config, {"run.run_dir": str(run_dir)}), run_dir, False
+
+
+def check_folder(run_dir: Path, fresh: bool) -> None:
+    """No symbolic link inside `run_dir`; for a new run (`fresh`), no run there already and
+    nothing of the user's (`run/folder.py`)."""
+    try:
+        check_contained(run_dir)
+        if fresh and checkpoint_paths(run_dir):
+            raise UsageError(f"{run_dir} already holds a run; continue it with --resume "
+                             f"{run_dir} or pick another --run-dir")
+        if fresh:
+            check_fresh(run_dir)
+    except (FolderRefused, OSError) as error:
+        raise UsageError(str(error)) from error
 
 
 def _check_not_busy(run_dir: Path) -> None:
     try:
         check_not_busy(run_dir)
-    except (RunFolderBusy, OSError) as error:
+    except RunFolderBusy as error:
         raise UsageError(str(error)) from error
+    except OSError as error:  # a name too long, a folder that cannot be read
+        raise UsageError(f"run dir {run_dir}: {error.strerror or error}; choose another with "
+                         "--run-dir") from error
 
 
 def check_resume_budget(config: TrainConfig, run_dir: Path, state: Mapping[str, Any]) -> None:

@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import subprocess
 import sys
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -69,10 +70,31 @@ def find_recordings(run: Path) -> list[Path]:
     if run.is_dir():
         candidate = run / RECORDING_NAME
         if candidate.is_file():
-            return recording_parts(candidate)
+            readable = [part for part in recording_parts(candidate) if _readable(part)]
+            if not readable:
+                raise BadInput(f"no recording part in {run} can be read (see the warnings)")
+            return readable
         raise BadInput(f"no {RECORDING_NAME} in {run} (was the run made with --no-rerun, or saved "
                        "elsewhere with --rerun-save? pass the .rrd path)")
     raise BadInput(f"{run} does not exist")
+
+
+def _readable(part: Path) -> bool:
+    """Whether a run's recording part can be read; a warning where not (a run stopped by a full
+    disk leaves an empty or truncated last part: the others still show the run)."""
+    from rerun.chunk import RrdReader
+
+    reason = "it is empty" if part.stat().st_size == 0 else None
+    if reason is None:
+        try:
+            with warnings.catch_warnings():  # rerun's note that a cut file has no footer
+                warnings.simplefilter("ignore")
+                RrdReader(part).recordings()
+        except RuntimeError as error:
+            reason = " ".join(str(error).split())[:200]
+    if reason is not None:
+        print(f"pixel_fans.viz: warning: {part} is left out ({reason})", file=sys.stderr)
+    return reason is None
 
 
 def _window_size(text: str) -> tuple[int, int]:

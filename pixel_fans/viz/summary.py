@@ -60,9 +60,9 @@ def summarize(path: Path) -> RecordingSummary:
     """Summarise the first recording of the .rrd file at `path` (ValueError: none, unreadable)."""
     try:
         reader = RrdReader(path)
+        recordings = reader.recordings()
     except RuntimeError as error:  # rerun's reader: not an RRD file, truncated, unreadable
         raise ValueError(str(error)) from error
-    recordings = reader.recordings()
     if not recordings:
         raise ValueError(f"{path} holds no recording")
     store = recordings[0]

@@ -10,11 +10,14 @@ import torch
 from pixel_fans.run.checkpoint import (
     FORMAT_VERSION,
     NoCheckpoint,
+    RunIdentity,
     UnsafeCheckpoint,
     checkpoint_paths,
     load_latest,
     save_checkpoint,
 )
+
+OURS = RunIdentity("a" * 32, "synthetic_fnmdp", "fans", "0" * 16)
 
 
 def _payload(step: int) -> dict:
@@ -25,7 +28,7 @@ def _payload(step: int) -> dict:
 
 def test_round_trip_keeps_types_and_prunes(tmp_path: Path) -> None:
     for step in (10, 20, 30, 40):
-        save_checkpoint(tmp_path, step, _payload(step), keep=2)
+        save_checkpoint(tmp_path, step, _payload(step), keep=2, identity=OURS)
     assert [p.name for p in checkpoint_paths(tmp_path)] == ["step_000000040.pt",
                                                             "step_000000030.pt"]
     loaded, path = load_latest(tmp_path)
@@ -37,9 +40,36 @@ def test_round_trip_keeps_types_and_prunes(tmp_path: Path) -> None:
     assert not list((tmp_path / "checkpoints").glob("*.tmp"))
 
 
+def test_pruning_deletes_only_the_runs_own_checkpoints(tmp_path: Path) -> None:
+    foreign = RunIdentity("b" * 32, "synthetic_fnmdp", "fans", "0" * 16)
+    save_checkpoint(tmp_path, 5, _payload(5), keep=1, identity=foreign)
+    (tmp_path / "checkpoints" / "index.json").unlink()  # as if copied in from elsewhere
+    planted = (tmp_path / "checkpoints" / "step_000000005.pt").rename(
+        tmp_path / "checkpoints" / "step_000000999.pt")  # renamed to look newest
+    for step in (10, 20, 30):
+        save_checkpoint(tmp_path, step, _payload(step), keep=1, identity=OURS)
+    assert planted.exists()  # not this run's: never pruned
+    assert [p.name for p in checkpoint_paths(tmp_path)] == [planted.name, "step_000000030.pt"]
+
+    def foreign_check(state: dict) -> str | None:
+        return None if state["identity"]["run_id"] == OURS.run_id else "another run"
+
+    with pytest.warns(UserWarning, match="step_000000999.pt is not this run's"):
+        loaded, _ = load_latest(tmp_path, foreign_check)
+    assert loaded["step"] == 30 and loaded["identity"]["run_id"] == OURS.run_id
+
+
+def test_a_failed_write_leaves_no_temporary_file(tmp_path: Path) -> None:
+    save_checkpoint(tmp_path, 1, _payload(1), keep=3, identity=OURS)
+    with pytest.raises(AttributeError, match="Can't pickle"):  # fails mid-write
+        save_checkpoint(tmp_path, 2, {"bad": lambda: None}, keep=3, identity=OURS)
+    assert sorted(p.name for p in (tmp_path / "checkpoints").iterdir()) == [
+        "index.json", "step_000000001.pt"]
+
+
 def test_truncated_newest_falls_back_with_a_warning(tmp_path: Path) -> None:
-    save_checkpoint(tmp_path, 1, _payload(1), keep=3)
-    newest = save_checkpoint(tmp_path, 2, _payload(2), keep=3)
+    save_checkpoint(tmp_path, 1, _payload(1), keep=3, identity=OURS)
+    newest = save_checkpoint(tmp_path, 2, _payload(2), keep=3, identity=OURS)
     size = newest.stat().st_size
     with open(newest, "r+b") as handle:
         handle.truncate(size // 2)

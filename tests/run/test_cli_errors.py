@@ -71,6 +71,41 @@ CASES: dict[str, Case] = {
     "input_clip": Case(("--task", SYMBOLIC, "--input-clip", "-1"), ("--input-clip must be >= 0",)),
     "bad_choice": Case(("--task", SYMBOLIC, "--method", "sacc"),
                        ("argument --method: invalid choice: 'sacc'",)),
+    "seed_negative": Case(("--task", SYMBOLIC, "--seed", "-1"),
+                          ("--seed -1: give a seed from 0 to 4294967295",)),
+    "seed_huge": Case(("--task", SYMBOLIC, "--seed", str(2**70)), ("give a seed from 0 to",)),
+    "threads_huge": Case(("--task", SYMBOLIC, "--threads", "100000"),
+                         ("--threads 100000: this machine has",)),
+    "replay_too_big": Case(("--task", SYMBOLIC, "--replay-size", str(10**12)),
+                           ("does not fit in memory", "lower --replay-size")),
+    "image_too_big": Case(("--task", "half_cheetah_wind_aep", "--pixels", "--image-size",
+                           "100000"), ("does not fit in memory", "--image-size")),
+    "sequence_longer_than_episode": Case(
+        ("--task", "half_cheetah_wind_aep", "--symbolic", "--sequence-length", "51"),
+        ("--sequence-length 51 is longer than an episode of half_cheetah_wind_aep (50 steps)",)),
+    "task_option_not_finite": Case(
+        ("--task", "half_cheetah_wind_aep", "--symbolic", "--task-options", "wind_scale=NaN"),
+        ("--task-options wind_scale=nan: not a finite number",)),
+    "task_option_wrong_type": Case(
+        ("--task", "half_cheetah_wind_aep", "--symbolic", "--task-options", "episode_length=ab"),
+        ("episode_length=ab: half_cheetah_wind_aep's episode_length takes an integer",)),
+    "unknown_camera": Case(("--task", "half_cheetah_wind_aep", "--pixels", "--camera", "top"),
+                           ("camera 'top' is not in the scene; its cameras: track",)),
+    "value_not_finite": Case(("--task", SYMBOLIC, "--model.k-kl", "nan"),
+                             ("--model.k-kl nan: give a finite number",)),
+    "value_out_of_range": Case(("--task", SYMBOLIC, "--sac.gamma", "1.5"),
+                               ("--sac.gamma must be in (0, 1], got 1.5",)),
+    "config_file_not_json": Case(("--config", "{a_file}"), ("give a run's config.json",)),
+    "users_folder": Case(("--task", SYMBOLIC, "--run-dir", "{workdir}"),
+                         ("is not empty (a_file, empty)", "holds no pixel_fans run")),
+    "name_too_long": Case(("--task", SYMBOLIC, "--run-dir", "{empty}/" + "x" * 300),
+                          ("File name too long", "choose another with --run-dir")),
+    "mujoco_gl_invalid": Case(("--task", "half_cheetah_wind_aep", "--symbolic"),
+                              ("MUJOCO_GL=nonsense is not a MuJoCo GL backend",),
+                              (("MUJOCO_GL", "nonsense"),)),
+    "pyopengl_disagrees": Case(("--task", "sawyer_peg", "--pixels"),
+                               ("MUJOCO_GL=egl but PYOPENGL_PLATFORM=osmesa",),
+                               (("MUJOCO_GL", "egl"), ("PYOPENGL_PLATFORM", "osmesa"))),
     "no_gl_backend": Case(("--task", "sawyer_peg", "--pixels"),
                           ("off-screen rendering failed with MUJOCO_GL=egl",
                            "Debian package libegl1", "libosmesa6", "--symbolic"),
@@ -78,7 +113,8 @@ CASES: dict[str, Case] = {
 }
 
 
-SUBPROCESS_CASES = ("unknown_task", "gym_obs_not_box", "run_dir_not_writable", "no_gl_backend")
+SUBPROCESS_CASES = ("unknown_task", "gym_obs_not_box", "run_dir_not_writable", "no_gl_backend",
+                    "mujoco_gl_invalid", "pyopengl_disagrees")
 
 
 @dataclass
@@ -96,10 +132,11 @@ def _prepare(name: str, root: Path) -> tuple[Path, list[str]]:
     empty, a_file = workdir / "empty", workdir / "a_file"
     empty.mkdir()
     a_file.write_text("not a folder\n")
-    args = [arg.format(empty=empty, a_file=a_file) for arg in CASES[name].args]
+    args = [arg.format(empty=empty, a_file=a_file, workdir=workdir) for arg in CASES[name].args]
     if "--run-dir" not in args and "--resume" not in args:
         args += ["--run-dir", str(workdir / "run")]
-    return workdir, ["--preset", "debug", *args]
+    preset = [] if "--config" in args else ["--preset", "debug"]
+    return workdir, [*preset, *args]
 
 
 def _launch(name: str, root: Path) -> Outcome:
@@ -144,6 +181,8 @@ def test_main_reports_bad_input_as_one_line_and_exit_2(
         pytest.skip("this machine has CUDA")
     workdir, args = _prepare(name, tmp_path)
     monkeypatch.chdir(workdir)  # where a default runs/ folder would appear
+    for key, value in CASES[name].env:
+        monkeypatch.setenv(key, value)
     try:
         code = main(args)
     except SystemExit as exit_:  # argparse's own errors

@@ -77,6 +77,10 @@ def test_durations_read_as_clock_times(seconds: float, shown: str) -> None:
     assert format_duration(seconds) == shown
 
 
+SET_UP_SIGNAL_AFTER_S = 1.0
+"""Well after the interpreter started `main` (tens of ms), well before torch's import ends."""
+
+
 def _train(run_dir: Path, *flags: str) -> tuple[subprocess.Popen[bytes], Path]:
     log = run_dir.parent / f"{run_dir.name}.stderr"
     with open(log, "wb") as stderr:
@@ -119,6 +123,37 @@ def test_a_signal_during_initialisation_ends_the_run_within_seconds(
     assert last.startswith(f"pixel_fans.train: {sig.name} while "), last
     assert "nothing to resume; run the same command again" in last
     assert not checkpoint_paths(run_dir)
+
+
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_signal_during_set_up_says_so_in_one_line(tmp_path: Path, sig: signal.Signals,
+                                                    code: int) -> None:
+    """Sent while torch and the simulators are still being imported (seconds of set-up)."""
+    run_dir = tmp_path / "run"
+    process, log = _train(run_dir)
+    time.sleep(SET_UP_SIGNAL_AFTER_S)
+    process.send_signal(sig)
+    assert process.wait(timeout=120) == code, log.read_text()
+    stderr = log.read_text()
+    assert "Traceback" not in stderr and len(stderr.strip().splitlines()) == 1, stderr
+    assert stderr.startswith(f"pixel_fans.train: {sig.name} "), stderr
+    assert "run the same command again" in stderr  # set-up or initialisation: nothing to resume
+
+
+def test_a_second_signal_stops_at_once_with_its_own_message(tmp_path: Path) -> None:
+    run_dir = tmp_path / "run"
+    process, log = _train(run_dir, "--init-updates", "100000")
+    deadline = time.monotonic() + 180
+    while "model initialisation 0/" not in log.read_text(errors="replace"):
+        assert process.poll() is None and time.monotonic() < deadline, log.read_text()
+        time.sleep(0.05)
+    process.send_signal(signal.SIGTERM)
+    process.send_signal(signal.SIGTERM)
+    assert process.wait(timeout=120) == 143, log.read_text()
+    stderr = log.read_text()
+    last = stderr.strip().splitlines()[-1]
+    assert "Traceback" not in stderr and last.startswith("pixel_fans.train: SIGTERM "), stderr
+    assert "a second time: stopped at once" in last or "nothing to resume" in last, last
 
 
 def test_a_signal_during_an_evaluation_keeps_it_due_for_the_resumed_run(tmp_path: Path) -> None:

@@ -3,6 +3,7 @@ issue 5 on the `step` and `episode` timelines; no viewer there never fails or st
 
 from __future__ import annotations
 
+import shutil
 import signal
 import subprocess
 import sys
@@ -336,3 +337,26 @@ def test_cli_summary_and_bad_input(sawyer_run: tuple[Path, dict], tmp_path: Path
     garbage.write_bytes(b"not a recording")
     assert viz_main([str(garbage), "--summary"]) == 2
     assert "cannot read" in capsys.readouterr().err
+
+
+def test_cli_leaves_out_an_empty_or_truncated_last_part_with_a_warning(
+        sawyer_run: tuple[Path, dict], tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """A run stopped by a full disk can leave its last recording part cut short or empty."""
+    path, _ = sawyer_run
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    shutil.copy(path, run_dir / "recording.rrd")
+    data = path.read_bytes()
+    (run_dir / "recording.1.rrd").write_bytes(data[:len(data) // 3])
+    (run_dir / "recording.2.rrd").write_bytes(b"")
+    assert viz_main([str(run_dir), "--summary"]) == 0
+    captured = capsys.readouterr()
+    assert "/graph" in captured.out and captured.out.count("recording") >= 1
+    warnings = captured.err.strip().splitlines()
+    assert len(warnings) == 2 and "recording.1.rrd is left out" in warnings[0]
+    assert "recording.2.rrd is left out (it is empty)" in warnings[1]
+    (run_dir / "recording.rrd").write_bytes(b"")
+    (run_dir / "recording.1.rrd").unlink()
+    assert viz_main([str(run_dir), "--summary"]) == 2
+    assert "no recording part in" in capsys.readouterr().err

@@ -246,7 +246,8 @@ def test_replay_records_frames_reconstructions_predictions_and_theta(
     (other / "config.json").write_text(bigger.to_json())
     assert viz_main(["--replay", str(other)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "does not fit the model" in err[0], err
+    assert len(err) == 1 and "holds no checkpoint of the run its config.json describes" in err[0]
+    assert "trained with another config" in err[0], err
 
 
 def test_no_rerun_writes_no_recording(tmp_path: Path) -> None:
