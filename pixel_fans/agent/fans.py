@@ -9,10 +9,19 @@ checkpoints. Tools that only act load it with `pixel_fans.run.restore.load`.
 
 The policy exists once `start_policy` has fitted the input standardisation on the model
 initialisation's episodes (`agent/inputs.py`); before that `act` refuses.
+
+With `overlap_model_updates` an FN-VAE update of policy learning runs on its own thread
+(`start_model_update` … `finish_model_update`) beside the acting and SAC updates of the steps
+after it: torch releases the GIL in its kernels, so a second core does the model's work. Acting
+then reads a copy of the model (`acting_model`), brought up to date only at `sync_acting_model`,
+which the loop calls at fixed steps: what the agent does never depends on thread timing, and a
+resumed run repeats an uninterrupted one exactly.
 """
 
 from __future__ import annotations
 
+import copy
+import threading
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -30,8 +39,9 @@ from pixel_fans.model import FNVAE, FNVAEConfig
 from pixel_fans.model.training import ModelUpdater, chain_carry, to_model_batch
 from pixel_fans.seeding import derive_seed
 
-AGENT_PARTS = ("model", "sac", "inputs", "perception")
-"""The keys of `Agent.state_dict()` (top-level keys of a checkpoint since format 2)."""
+AGENT_PARTS = ("model", "sac", "inputs", "perception", "acting_model", "model_losses")
+"""The keys of `Agent.state_dict()` (top-level keys of a checkpoint; format 2 had the first
+four)."""
 
 Method = Literal["fans", "sac", "oracle"]
 CriticTheta = Literal["acting", "held"]
@@ -71,6 +81,9 @@ class AgentConfig:
     """SAC's hyper-parameters."""
     policy: PolicyConfig
     """The policy's inputs and the θ its critics train on."""
+    overlap_model_updates: bool = False
+    """Run policy learning's FN-VAE updates on their own thread, acting on a copy of the model
+    synced at `sync_acting_model` (see the module docstring)."""
 
     def uses_model(self, spec: EnvSpec) -> bool:
         """FANS-RL always has an FN-VAE; the baselines only on pixels, for the latent state."""
@@ -94,6 +107,13 @@ class Agent:
         self.model = (FNVAE(spec, config.model).to(device) if config.uses_model(spec)
                       else None)
         self.updater = ModelUpdater(self.model) if self.model is not None else None
+        self.acting_model = (copy.deepcopy(self.model)
+                             if self.model is not None and config.overlap_model_updates
+                             else self.model)
+        """The model acting reads: `model` itself, or with overlapping updates its copy."""
+        self._update_thread: threading.Thread | None = None
+        self._update_error: BaseException | None = None
+        self._model_losses: dict[str, float] | None = None  # of the last update, uncollected
         self.perception = self.new_perception()
         self.inputs: PolicyInputs | None = None
         self.sac: SAC | None = None
@@ -102,7 +122,7 @@ class Agent:
 
     def new_perception(self) -> Perception:
         """A fresh filter over one env's observations (evaluation envs get their own)."""
-        return Perception(self.model, self.spec, self.device)
+        return Perception(self.acting_model, self.spec, self.device)
 
     def observe(self, obs: np.ndarray, prev_action: np.ndarray, prev_reward: float,
                 is_first: bool, change: bool) -> Percept:
@@ -160,12 +180,64 @@ class Agent:
         """One FN-VAE update on `batch_size` windows of `replay`, each from the θ chain acting
         carried into it and after `burn_in` slots of burn-in (fewer where the replay is
         short)."""
-        assert self.updater is not None and self.model is not None, "this agent has no model"
+        assert self.updater is not None, "this agent has no model"
+        return self.updater.update(*self._model_batch(replay, rng, sequence_length, batch_size,
+                                                      burn_in))
+
+    def start_model_update(self, replay: ReplayBuffer, rng: np.random.Generator,
+                           sequence_length: int, batch_size: int, burn_in: int) -> None:
+        """`update_model` on a batch sampled now, run on its own thread with
+        `overlap_model_updates` (else at once); `finish_model_update` collects its losses."""
+        assert self.updater is not None, "this agent has no model"
+        self.join_model_update()
+        batch = self._model_batch(replay, rng, sequence_length, batch_size, burn_in)
+        if not self.config.overlap_model_updates:
+            self._model_losses = self.updater.update(*batch)
+            return
+
+        def work() -> None:
+            try:
+                self._model_losses = self.updater.update(*batch)  # type: ignore[union-attr]
+            except BaseException as error:  # re-raised in the caller's thread at the join
+                self._update_error = error
+
+        self._update_thread = threading.Thread(target=work, name="fnvae-update", daemon=True)
+        self._update_thread.start()
+
+    def join_model_update(self) -> None:
+        """Wait for the update in flight (re-raising what it raised); its losses stay for
+        `finish_model_update`."""
+        if self._update_thread is not None:
+            self._update_thread.join()
+            self._update_thread = None
+        if self._update_error is not None:
+            error, self._update_error = self._update_error, None
+            raise error
+
+    def finish_model_update(self) -> dict[str, float]:
+        """The losses of the last started update once it is done (empty if none is left)."""
+        self.join_model_update()
+        losses, self._model_losses = self._model_losses or {}, None
+        return losses
+
+    def sync_acting_model(self) -> None:
+        """Acting reads the model as trained so far (a no-op without overlapping updates;
+        waits for the update in flight)."""
+        if self.acting_model is not self.model and self.model is not None:
+            assert self.acting_model is not None
+            self.join_model_update()
+            self.acting_model.load_state_dict(self.model.state_dict())
+            if bool(self.model.masks.frozen):
+                self.acting_model.freeze_graph()
+
+    def _model_batch(self, replay: ReplayBuffer, rng: np.random.Generator, sequence_length: int,
+                     batch_size: int, burn_in: int) -> tuple[Any, Any, int]:
+        assert self.model is not None
         length = min(sequence_length, len(replay))
         burn_in = min(burn_in, len(replay) - length)
         sample = replay.sample_sequences(batch_size, length, rng, burn_in)
-        return self.updater.update(to_model_batch(sample, self.device),
-                                   chain_carry(self.model, sample, self.device), burn_in)
+        return (to_model_batch(sample, self.device), chain_carry(self.model, sample, self.device),
+                burn_in)
 
     def update_policy(self, replay: ReplayBuffer, rng: np.random.Generator) -> dict[str, float]:
         """One SAC update on a batch of `replay`'s transitions."""
@@ -186,9 +258,9 @@ class Agent:
 
     def relabel(self, replay: ReplayBuffer) -> None:
         """Re-infer the θ (and pixel latent states) of every kept slot of `replay` with the
-        current model (`agent/relabel.py`)."""
-        assert self.model is not None, "this agent has no model"
-        relabel_replay(self.model, replay, self.device)
+        model acting reads (`agent/relabel.py`)."""
+        assert self.acting_model is not None, "this agent has no model"
+        relabel_replay(self.acting_model, replay, self.device)
 
     def skipped_in_row(self) -> dict[str, tuple[int, int]]:
         """`{part: (non-finite updates skipped in a row, in all)}` for the model and SAC."""
@@ -199,17 +271,30 @@ class Agent:
     # --- checkpoints -----------------------------------------------------------------------
 
     def state_dict(self) -> dict[str, Any]:
-        """Every learned part (`AGENT_PARTS`), the perception's carry included."""
+        """Every learned part (`AGENT_PARTS`), the perception's carry, the acting copy and the
+        losses of an update not yet collected included (the update in flight is waited for)."""
         inputs, sac = self._policy()
+        self.join_model_update()
+        acting = (self.acting_model.state_dict()
+                  if self.acting_model is not None and self.acting_model is not self.model
+                  else None)
         return {"model": self.updater.state_dict() if self.updater is not None else None,
                 "sac": sac.state_dict(), "inputs": inputs.state_dict(),
-                "perception": self.perception.state_dict()}
+                "perception": self.perception.state_dict(), "acting_model": acting,
+                "model_losses": self._model_losses}
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         """Restore `state_dict()`'s parts; the graph is fixed, as after initialisation."""
         if self.updater is not None and self.model is not None:
             self.updater.load_state_dict(state["model"])
             self.model.freeze_graph()
+            if self.acting_model is not self.model and self.acting_model is not None:
+                acting = state.get("acting_model")  # absent: saved without overlapping updates
+                self.acting_model.load_state_dict(acting if acting is not None
+                                                  else self.model.state_dict())
+                self.acting_model.freeze_graph()
+        losses = state.get("model_losses")
+        self._model_losses = dict(losses) if losses is not None else None
         self.inputs = PolicyInputs.from_state(state["inputs"],
                                                self.config.policy.input_clip)
         self.sac = SAC(self.inputs.input_dim, self.spec.action_dim, self.config.sac, self.device)

@@ -165,9 +165,12 @@ class SAC:
                                       requires_grad=config.autotune_alpha)
         self.target_entropy = (float(-action_dim) if config.target_entropy is None
                                else config.target_entropy)
-        self.actor_optim = torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr)
-        self.critic_optim = torch.optim.Adam(self.critic.parameters(), lr=config.critic_lr)
-        self.alpha_optim = torch.optim.Adam([self.log_alpha], lr=config.alpha_lr)
+        # fused: one kernel over every tensor instead of a Python loop over them
+        self.actor_optim = torch.optim.Adam(self.actor.parameters(), lr=config.actor_lr,
+                                            fused=True)
+        self.critic_optim = torch.optim.Adam(self.critic.parameters(), lr=config.critic_lr,
+                                             fused=True)
+        self.alpha_optim = torch.optim.Adam([self.log_alpha], lr=config.alpha_lr, fused=True)
         self.generator = torch.Generator(device=self.device)
         self.generator.manual_seed(seed)
         self.updates = 0

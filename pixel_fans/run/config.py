@@ -73,6 +73,11 @@ class RunConfig:
     """Policy steps with random actions before SAC starts acting."""
     model_every: int = 1
     """Env steps between FN-VAE updates during policy learning (Alg. A2: every step)."""
+    overlap_model_updates: bool = True
+    """Run each FN-VAE update of policy learning on a second thread, beside the next
+    model_every steps' acting and SAC updates, with acting on the model as of the update before
+    (one period behind), so nothing depends on thread timing; False: each update ends before
+    the next step, as in Alg. A2 (docs/paper_map.md, departure 26)."""
     refresh_theta_every: int = 0
     """Policy steps between re-inferring the θ^s and θ^r of every replay slot (and pixel latent
     states) with the current FN-VAE, at the next episode end (0: never; Alg. A2 stores them once,
@@ -401,4 +406,5 @@ def save_config(config: TrainConfig, run_dir: Path) -> None:
 def agent_config(config: TrainConfig) -> AgentConfig:
     """The agent of a run: its method and the FN-VAE, SAC and policy sections."""
     return AgentConfig(method=config.method, model=config.model, sac=config.sac,
-                       policy=config.policy)
+                       policy=config.policy,
+                       overlap_model_updates=config.run.overlap_model_updates)

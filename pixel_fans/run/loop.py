@@ -21,6 +21,7 @@ is the run's).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import errno
 import warnings
@@ -189,6 +190,7 @@ class Trainer:
         for update in range(config.run.init_updates):
             self.model.anneal(update)
             if update % relabel_every == 0:
+                self.agent.sync_acting_model()  # relabelling reads the model acting reads
                 self.agent.relabel(scratch)
             values = self._model_update(scratch)
             if (update + 1) % max(config.run.init_updates // 5, 1) == 0:
@@ -197,6 +199,7 @@ class Trainer:
             _stop_initialisation(stop, "fitting the model")
         progress.close()
         self.model.freeze_graph()
+        self.agent.sync_acting_model()
         graph = self.model.graph()
         graph.save(self.run_dir / "graph.json")
         if self.logger is not None:
@@ -236,6 +239,23 @@ class Trainer:
                                          config.run.model_batch, config.run.model_burn_in)
         self._check_skipped()
         return values
+
+    def _model_period(self) -> None:
+        """This step's FN-VAE update (Alg. A2: every `model_every` steps): acting brought up to
+        date with the previous one, the next one started. With overlapping updates it runs
+        beside the next steps and its losses are collected at the next period
+        (`agent/fans.py`); else it runs at once."""
+        run, agent = self.config.run, self.agent
+        self._collect_model_losses()
+        agent.sync_acting_model()
+        agent.start_model_update(self.replay, self.rng, run.sequence_length, run.model_batch,
+                                 run.model_burn_in)
+        if not agent.config.overlap_model_updates:
+            self._collect_model_losses()
+
+    def _collect_model_losses(self) -> None:
+        self.latest.update(self.agent.finish_model_update())
+        self._check_skipped()
 
     def _sac_update(self) -> dict[str, float]:
         values = self.agent.update_policy(self.replay, self.rng)
@@ -291,7 +311,7 @@ class Trainer:
                 self.replay.add_final(next_obs, **self._stored(next_percept, next_info,
                                                                next_change))
             if self.model is not None and self.policy_steps % config.run.model_every == 0:
-                self.latest.update(self._model_update(self.replay))
+                self._model_period()
             self.latest.update(self._sac_update())
             if self.policy_steps % config.run.rerun_every == 0:
                 # o_t with its reconstruction, and the prediction of o_{t+1} from (s_t, a_t)
@@ -311,6 +331,7 @@ class Trainer:
                     self.agent.relabel(self.replay)
                 self._end_episode(episode_return, episode_success, length, next_info)
                 if self.agent.updater is not None and config.run.model_lr_decay < 1:
+                    self.agent.join_model_update()  # its optimiser is not touched mid-step
                     self.agent.updater.scale_learning_rates(
                         config.run.model_lr_decay ** (self.episodes - config.run.init_episodes))
                 episode_return, episode_success, length = 0.0, False, 0
@@ -427,6 +448,8 @@ class Trainer:
         self.last_eval_step = int(state["last_eval_step"])
 
     def close(self) -> None:
+        with contextlib.suppress(Exception):  # the run is ending: only wait for the thread
+            self.agent.join_model_update()
         if self.logger is not None:
             self.logger.close()
         self.env.close()
@@ -501,7 +524,7 @@ def run(config: TrainConfig, *, stop_after: int | None = None,
         else:
             save_config(config, run_dir)
         record_provenance(run_dir, command, resumed=resuming)
-        sinks = [sink_factory(config, trainer.spec, run_dir, trainer.model,
+        sinks = [sink_factory(config, trainer.spec, run_dir, trainer.agent.acting_model,
                               state.get("recording_id") if state else None)
                  if sink_factory else None,
                  TensorBoardSink(run_dir) if config.run.tensorboard else None]

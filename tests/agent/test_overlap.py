@@ -1,0 +1,60 @@
+"""Overlapping FN-VAE updates (`AgentConfig.overlap_model_updates`): the update runs on its own
+thread, acting reads a copy synced only at fixed points, so runs stay exactly repeatable."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+from run_helpers import debug_config, metrics
+
+from pixel_fans.run.loop import Trainer
+from pixel_fans.seeding import seed_everything
+from pixel_fans.train import run
+
+SYMBOLIC = "half_cheetah_wind_aep"
+
+
+def _same_weights(a: torch.nn.Module, b: torch.nn.Module) -> bool:
+    return all(torch.equal(x, y) for x, y in zip(a.state_dict().values(),
+                                                   b.state_dict().values(), strict=True))
+
+
+def test_acting_reads_the_model_as_of_the_last_sync(tmp_path: Path) -> None:
+    config = debug_config(tmp_path, task=SYMBOLIC, pixels=False)
+    seed_everything(config.run.seed)
+    (tmp_path / "run").mkdir()
+    trainer = Trainer(config, tmp_path / "run", torch.device("cpu"))
+    try:
+        trainer.initialise()
+        agent = trainer.agent
+        assert agent.acting_model is not agent.model and agent.model is not None
+        assert _same_weights(agent.acting_model, agent.model)  # synced as initialisation ends
+        run_config = config.run
+        agent.start_model_update(trainer.replay, np.random.default_rng(0),
+                                 run_config.sequence_length, run_config.model_batch, 0)
+        losses = agent.finish_model_update()
+        assert "loss/total" in losses and agent.finish_model_update() == {}  # collected once
+        assert not _same_weights(agent.acting_model, agent.model)  # one update behind
+        agent.sync_acting_model()
+        assert _same_weights(agent.acting_model, agent.model)
+    finally:
+        trainer.close()
+
+
+def test_without_overlap_acting_reads_the_model_itself_and_runs_repeat(tmp_path: Path) -> None:
+    sequential = {"task": SYMBOLIC, "pixels": False, "run.overlap_model_updates": False}
+    run(debug_config(tmp_path, "a", **sequential))
+    run(debug_config(tmp_path, "b", **sequential))
+    assert metrics(tmp_path / "a") == metrics(tmp_path / "b")
+    overlapped = debug_config(tmp_path, "c", task=SYMBOLIC, pixels=False)
+    run(overlapped)
+    assert metrics(tmp_path / "c") != metrics(tmp_path / "a")  # acting one update behind
+    seed_everything(0)
+    trainer = Trainer(debug_config(tmp_path, "d", **sequential), tmp_path / "d",
+                      torch.device("cpu"))
+    try:
+        assert trainer.agent.acting_model is trainer.agent.model
+    finally:
+        trainer.close()
