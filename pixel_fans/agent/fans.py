@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import copy
 import threading
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -114,6 +115,7 @@ class Agent:
         self._update_thread: threading.Thread | None = None
         self._update_error: BaseException | None = None
         self._model_losses: dict[str, float] | None = None  # of the last update, uncollected
+        self._update_seconds = 0.0  # spent in model updates since `take_update_seconds`
         self.perception = self.new_perception()
         self.inputs: PolicyInputs | None = None
         self.sac: SAC | None = None
@@ -191,15 +193,19 @@ class Agent:
         assert self.updater is not None, "this agent has no model"
         self.join_model_update()
         batch = self._model_batch(replay, rng, sequence_length, batch_size, burn_in)
-        if not self.config.overlap_model_updates:
-            self._model_losses = self.updater.update(*batch)
-            return
 
         def work() -> None:
+            start = time.perf_counter()
             try:
                 self._model_losses = self.updater.update(*batch)  # type: ignore[union-attr]
             except BaseException as error:  # re-raised in the caller's thread at the join
                 self._update_error = error
+            self._update_seconds += time.perf_counter() - start
+
+        if not self.config.overlap_model_updates:
+            work()
+            self.join_model_update()
+            return
 
         self._update_thread = threading.Thread(target=work, name="fnvae-update", daemon=True)
         self._update_thread.start()
@@ -219,6 +225,12 @@ class Agent:
         self.join_model_update()
         losses, self._model_losses = self._model_losses or {}, None
         return losses
+
+    def take_update_seconds(self) -> float:
+        """Seconds spent in `start_model_update`'s updates (on their thread or not) since the
+        last call."""
+        seconds, self._update_seconds = self._update_seconds, 0.0
+        return seconds
 
     def sync_acting_model(self) -> None:
         """Acting reads the model as trained so far (a no-op without overlapping updates;

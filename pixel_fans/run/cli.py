@@ -71,14 +71,6 @@ def _negated(path: str) -> str:
     return _option(f"{head}.no_{name}" if head else f"no_{name}")
 
 
-def _parse_bool(text: str) -> bool:
-    if text.lower() in ("1", "true", "yes", "on"):
-        return True
-    if text.lower() in ("0", "false", "no", "off"):
-        return False
-    raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
-
-
 class OneLineParser(argparse.ArgumentParser):
     """An argparse parser whose errors are one line."""
 

@@ -65,6 +65,7 @@ from pixel_fans.run.setup import (
     resolve_pixels,
 )
 from pixel_fans.run.tensorboard import TensorBoardSink
+from pixel_fans.run.timing import PartTimes
 from pixel_fans.seeding import derive_seed, seed_everything
 
 RELABELS = 10
@@ -113,6 +114,7 @@ class Trainer:
         self.last_eval_step = -1
         self.logger: RunLogger | None = None
         self.distances = GoalDistances()
+        self.times = PartTimes()
 
     # --- the two phases --------------------------------------------------------------------
 
@@ -280,24 +282,29 @@ class Trainer:
 
     def learn(self, stop: StopRequest, stop_after: int | None) -> None:
         """Alg. A2 lines 8-27, until `total_steps` policy steps (or a stop)."""
-        config, spec = self.config, self.spec
+        config, spec, times = self.config, self.spec, self.times
         obs, info = self._reset_env()
         percept = self.agent.observe(obs, np.zeros(spec.action_dim), 0.0, True, True)
         first, episode_return, episode_success, length = True, 0.0, False, 0
         change = True
         if self.logger is not None:
             self.logger.steps_per_second(self.policy_steps)  # the rate's starting point
+        times.report()  # from here on
         while self.policy_steps < config.run.total_steps:
             theta_true = theta_vector(spec, info)
-            if self.policy_steps < config.run.start_steps:
-                action = self.rng.uniform(-1.0, 1.0, spec.action_dim).astype(np.float32)
-            else:
-                action = self.agent.act(percept, theta_true, deterministic=False)
-            next_obs, reward, terminated, truncated, next_info = self.env.step(
-                to_env_action(action, self.env.action_space))
+            with times.measure("act"):
+                if self.policy_steps < config.run.start_steps:
+                    action = self.rng.uniform(-1.0, 1.0, spec.action_dim).astype(np.float32)
+                else:
+                    action = self.agent.act(percept, theta_true, deterministic=False)
+            with times.measure("env"):  # the simulator, and the renderer on pixels
+                next_obs, reward, terminated, truncated, next_info = self.env.step(
+                    to_env_action(action, self.env.action_space))
             reward = float(reward)
-            self.replay.add(obs, action, reward, is_first=first, terminated=terminated,
-                            truncated=truncated, **self._stored(percept, info, change))
+            with times.measure("replay_add"):
+                self.replay.add(obs, action, reward, is_first=first, terminated=terminated,
+                                truncated=truncated, **self._stored(percept, info, change))
+            times.step()
             self.step += 1
             self.policy_steps += 1
             episode_return += reward
@@ -306,20 +313,25 @@ class Trainer:
             length += 1
             done = terminated or truncated
             next_change = change_point(spec, False, int(next_info["global_step"]))
-            next_percept = self.agent.observe(next_obs, action, reward, False, next_change)
+            with times.measure("perceive"):  # the FN-VAE's filter: θ (and pixel states)
+                next_percept = self.agent.observe(next_obs, action, reward, False, next_change)
             if done:
                 self.replay.add_final(next_obs, **self._stored(next_percept, next_info,
                                                                next_change))
             if self.model is not None and self.policy_steps % config.run.model_every == 0:
-                self._model_period()
-            self.latest.update(self._sac_update())
-            if self.policy_steps % config.run.rerun_every == 0:
-                # o_t with its reconstruction, and the prediction of o_{t+1} from (s_t, a_t)
-                self._log_views(obs, action, percept, info)
-            if self.policy_steps % config.run.log_every == 0:
-                self._log(dict(self.latest))
-                assert self.logger is not None
-                self.logger.progress(self.policy_steps, "train")
+                with times.measure("model_wait"):  # sampling, syncing, waiting for the thread
+                    self._model_period()
+            with times.measure("sac"):  # its batch sampled from replay, and its update
+                self.latest.update(self._sac_update())
+            with times.measure("log"):
+                if self.policy_steps % config.run.rerun_every == 0:
+                    # o_t with its reconstruction, and the prediction of o_{t+1} from (s_t, a_t)
+                    self._log_views(obs, action, percept, info)
+                if self.policy_steps % config.run.log_every == 0:
+                    times.add("model_thread", self.agent.take_update_seconds())
+                    self._log({**self.latest, **times.report()})
+                    assert self.logger is not None
+                    self.logger.progress(self.policy_steps, "train")
             if done and self.logger is not None:  # θ against the truth at every episode's end
                 self.logger.log_theta(self.step, self.episodes, percept, info)
             obs, info, percept, change = next_obs, next_info, next_percept, next_change
@@ -328,7 +340,8 @@ class Trainer:
                 every = config.run.refresh_theta_every
                 if self.model is not None and every and (
                         (self.policy_steps - length) // every < self.policy_steps // every):
-                    self.agent.relabel(self.replay)
+                    with times.measure("relabel"):
+                        self.agent.relabel(self.replay)
                 self._end_episode(episode_return, episode_success, length, next_info)
                 if self.agent.updater is not None and config.run.model_lr_decay < 1:
                     self.agent.join_model_update()  # its optimiser is not touched mid-step
@@ -336,12 +349,14 @@ class Trainer:
                         config.run.model_lr_decay ** (self.episodes - config.run.init_episodes))
                 episode_return, episode_success, length = 0.0, False, 0
                 if self.policy_steps >= self.next_eval:
-                    self._evaluate(stop)
+                    with times.measure("evaluate"):
+                        self._evaluate(stop)
                 if self.policy_steps >= self.next_checkpoint or (
                         stop_after is not None and self.policy_steps >= stop_after):
                     while self.next_checkpoint <= self.policy_steps:
                         self.next_checkpoint += config.run.checkpoint_every
-                    self.save(mid_episode=False)
+                    with times.measure("checkpoint"):
+                        self.save(mid_episode=False)
                     if stop_after is not None and self.policy_steps >= stop_after:
                         return
                 if self.policy_steps >= config.run.total_steps:

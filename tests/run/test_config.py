@@ -14,8 +14,10 @@ from pixel_fans.model import FNVAEConfig
 from pixel_fans.run.cli import parse_config
 from pixel_fans.run.config import (
     FLAT_NAMES,
+    NOT_HASHED,
     SWITCHES,
     TrainConfig,
+    config_hash,
     get_path,
     leaf_fields,
     preset_config,
@@ -143,3 +145,13 @@ def test_resume_refuses_config(cheetah_runs: Path, capsys: pytest.CaptureFixture
     run_dir = cheetah_runs / "cheetah-fans"
     code = main(["--resume", str(run_dir), "--config", str(run_dir / "config.json")])
     assert code == 2 and "--config" in capsys.readouterr().err
+
+
+def test_what_a_resume_may_change_leaves_the_config_digest_alone() -> None:
+    from pixel_fans.run.setup import RESUME_OVERRIDES
+
+    assert set(RESUME_OVERRIDES) <= set(NOT_HASHED)
+    config = preset_config("debug")
+    changed = with_values(config, {"total_steps": 999, "threads": 2, "run_dir": "elsewhere"})
+    assert config_hash(changed) == config_hash(config)
+    assert config_hash(with_values(config, {"seed": 1})) != config_hash(config)
