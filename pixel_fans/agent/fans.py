@@ -115,7 +115,8 @@ class Agent:
         self._update_thread: threading.Thread | None = None
         self._update_error: BaseException | None = None
         self._model_losses: dict[str, float] | None = None  # of the last update, uncollected
-        self._update_seconds = 0.0  # spent in model updates since `take_update_seconds`
+        self._update_seconds = 0.0  # in joined model updates since `take_update_seconds`
+        self._joined_seconds = 0.0  # of the update last run, until it is joined
         self.perception = self.new_perception()
         self.inputs: PolicyInputs | None = None
         self.sac: SAC | None = None
@@ -200,7 +201,7 @@ class Agent:
                 self._model_losses = self.updater.update(*batch)  # type: ignore[union-attr]
             except BaseException as error:  # re-raised in the caller's thread at the join
                 self._update_error = error
-            self._update_seconds += time.perf_counter() - start
+            self._joined_seconds = time.perf_counter() - start  # counted at the join
 
         if not self.config.overlap_model_updates:
             work()
@@ -216,6 +217,8 @@ class Agent:
         if self._update_thread is not None:
             self._update_thread.join()
             self._update_thread = None
+        self._update_seconds += self._joined_seconds
+        self._joined_seconds = 0.0
         if self._update_error is not None:
             error, self._update_error = self._update_error, None
             raise error
@@ -227,8 +230,8 @@ class Agent:
         return losses
 
     def take_update_seconds(self) -> float:
-        """Seconds spent in `start_model_update`'s updates (on their thread or not) since the
-        last call."""
+        """Seconds spent in the updates of `start_model_update` joined since the last call (on
+        their thread or not)."""
         seconds, self._update_seconds = self._update_seconds, 0.0
         return seconds
 

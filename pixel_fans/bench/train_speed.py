@@ -1,8 +1,10 @@
 """`python -m pixel_fans.bench.train_speed`: policy-learning speed per method and task, and where
 each step's time goes.
 
-Each case is a real `pixel_fans.train` run (the cpu preset's model and schedule, a short
-initialisation, `--start-steps` of random actions, then the policy acting). Its rows of
+Each case is a real `pixel_fans.train` run (the cpu preset's model and schedule, with its own
+initialisation on symbolic tasks, so that the learned graph sizes the policy's inputs as in a
+real run, and a short one on pixels; `--start-steps` of random actions, then the policy
+acting). Its rows of
 `perf/ms_per_step/<part>` (`run/timing.py`) after the random steps are averaged: acting, the env
 step (with its render on pixels), perception (the FN-VAE's θ and state filter), adding to replay,
 the main thread's share of the model update (sampling, syncing, waiting for its thread), the
@@ -78,13 +80,13 @@ def measure(case: Case, preset: str) -> Measured:
     random_steps = log_every
     with tempfile.TemporaryDirectory(prefix="pixel_fans_speed_") as folder:
         values = {"task": case.task, "pixels": case.pixels, "method": case.method,
-                  "init_episodes": 2, "init_updates": 5, "start_steps": random_steps,
+                  "start_steps": random_steps,
                   "total_steps": random_steps + case.steps, "eval_every": 0,
                   "eval_episodes": 1, "log_every": log_every, "no_rerun": True,
                   "checkpoint_every": 10 * (random_steps + case.steps),
                   "run_dir": str(Path(folder) / "run")}
-        if case.pixels:
-            values["image_size"] = case.image_size
+        if case.pixels:  # a short initialisation: the preset's takes 10 min on pixels
+            values.update(image_size=case.image_size, init_episodes=2, init_updates=5)
         run(with_values(preset_config(preset), values))
         lines = (Path(folder) / "run" / "metrics.jsonl").read_text().splitlines()
     reports = [row for row in map(json.loads, lines) if PREFIX + "total" in row][1:]
