@@ -22,7 +22,7 @@ def _same_weights(a: torch.nn.Module, b: torch.nn.Module) -> bool:
 
 
 def test_acting_reads_the_model_as_of_the_last_sync(tmp_path: Path) -> None:
-    config = debug_config(tmp_path, task=SYMBOLIC, pixels=False)
+    config = debug_config(tmp_path, task=SYMBOLIC, pixels=False, overlap_model_updates=True)
     seed_everything(config.run.seed)
     (tmp_path / "run").mkdir()
     trainer = Trainer(config, tmp_path / "run", torch.device("cpu"))
@@ -48,7 +48,8 @@ def test_without_overlap_acting_reads_the_model_itself_and_runs_repeat(tmp_path:
     run(debug_config(tmp_path, "a", **sequential))
     run(debug_config(tmp_path, "b", **sequential))
     assert metrics(tmp_path / "a") == metrics(tmp_path / "b")
-    overlapped = debug_config(tmp_path, "c", task=SYMBOLIC, pixels=False)
+    overlapped = debug_config(tmp_path, "c", task=SYMBOLIC, pixels=False,
+                              overlap_model_updates=True)
     run(overlapped)
     assert metrics(tmp_path / "c") != metrics(tmp_path / "a")  # acting one update behind
     seed_everything(0)

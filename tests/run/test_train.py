@@ -173,10 +173,13 @@ def test_same_seed_same_metrics(tmp_path: Path) -> None:
     assert metrics(tmp_path / "a") == metrics(tmp_path / "b")
 
 
-def test_resume_gives_the_same_metrics_as_a_straight_run(tmp_path: Path) -> None:
-    straight = debug_config(tmp_path, "straight", task=SYMBOLIC, pixels=False)
+@pytest.mark.parametrize("overlap", [False, True])
+def test_resume_gives_the_same_metrics_as_a_straight_run(tmp_path: Path, overlap: bool) -> None:
+    straight = debug_config(tmp_path, "straight", task=SYMBOLIC, pixels=False,
+                            overlap_model_updates=overlap)
     run(straight)
-    halves = debug_config(tmp_path, "halves", task=SYMBOLIC, pixels=False)
+    halves = debug_config(tmp_path, "halves", task=SYMBOLIC, pixels=False,
+                          overlap_model_updates=overlap)
     run(halves, stop_after=50)
     assert len(metrics(tmp_path / "halves")) < len(metrics(tmp_path / "straight"))
     run(with_values(preset_config("debug"), {"resume": str(tmp_path / "halves")}))
