@@ -155,7 +155,12 @@ def given_values(argv: Sequence[str] | None = None) -> dict[str, Any]:
     """`{path: value}` of what the command line sets itself (not from a default), with
     `config` for a `--config` file."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    values = vars(build_parser(_base_config(argv)).parse_args(argv))
+    return _given(argv, _base_config(argv))
+
+
+def _given(argv: Sequence[str], base: TrainConfig) -> dict[str, Any]:
+    """`given_values` with the defaults (for --help) of `base`."""
+    values = vars(build_parser(base).parse_args(argv))
     return {path: tuple(value) if isinstance(value, list) else value  # nargs="+" fields
             for path, value in values.items()}
 
@@ -164,8 +169,8 @@ def parse_config(argv: Sequence[str] | None = None) -> TrainConfig:
     """The `TrainConfig` of a command line: its flags over the preset's (or `--config` file's)
     values over the dataclass defaults."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    base = _base_config(argv)
-    values = given_values(argv)
+    base = _base_config(argv)  # read once: a --config file is not read twice
+    values = _given(argv, base)
     values.pop("config", None)
     try:
         return with_values(base, values)
