@@ -22,5 +22,6 @@ def save(task: str, name: str, steps: int) -> None:
 
 if __name__ == "__main__":
     OUT.mkdir(parents=True, exist_ok=True)
+    save("sawyer_peg", "sawyer_peg_128.png", steps=10)
     save("half_cheetah_wind_aep", "half_cheetah_128.png", steps=10)
     save("minitaur_mass_cont", "minitaur_128.png", steps=10)

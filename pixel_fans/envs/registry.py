@@ -127,8 +127,9 @@ TASKS: dict[str, TaskEntry] = {
     entry.name: entry
     for entry in (
         TaskEntry("sawyer_peg", "sawyer:SawyerPegTask", "goal (box) position (R)",
-                  "per episode, one of 4 bands (C.2, mapped; see envs/sawyer.py); "
-                  "r = 1(|peg - goal| <= 0.05)", True, "metaworld"),
+                  "per episode, one of 4 bands around the start (C.2, mapped; see "
+                  "envs/sawyer.py); r = 1(|peg - goal| <= 0.05) - |peg - goal|", True,
+                  "metaworld"),
         TaskEntry("sawyer_reach", "sawyer:SawyerReachTask", "goal position (R)",
                   "s^g_i = centre + [0.1|cos(0.2i)|, 0.1 sin(0.5i), 0.2]; r = -|hand - goal|",
                   False, "metaworld"),

@@ -12,25 +12,34 @@ Coordinates are Meta-World's: robot base at the origin, +y forward, x sideways, 
 z = 0). The appendix writes goals in (forward, sideways, up); both tasks map its forward axis to
 Meta-World's y and its sideways axis to Meta-World's x.
 
-Sawyer-Peg (40 steps, θ^r = goal_x, goal_y, goal_z). The appendix's four goal boxes (forward
-x ∈ (0.44, 0.45) ∪ (0.60, 0.61), sideways y ∈ (−0.08, −0.07) ∪ (0.07, 0.08); taken literally they
-put the box where the peg spawns) are mapped to the box position as
-    box_y = forward,   box_x = −0.30 + sideways,   box_z = 0,
-i.e. box y ∈ (0.44, 0.45) ∪ (0.60, 0.61), box x ∈ (−0.38, −0.37) ∪ (−0.23, −0.22): two 1 cm
-forward bands 16 cm apart × two 1 cm sideways bands 15 cm apart, centred on Meta-World's own box
-range (x ∈ [−0.35, −0.25], y ∈ [0.40, 0.70]). Per episode one band of each axis is chosen and a
-value drawn uniformly inside it, from the env's factor RNG. The goal s^g is Meta-World's hole site,
-box + (0.03, 0, 0.13); r = 1(‖peg head − s^g‖₂ ≤ 0.05), the plain Euclidean distance of the
-`pegHead` site (Meta-World's `obj_to_target` doubles y and z; `info` has both).
+Sawyer-Peg (40 steps). The appendix's four goal boxes lie in two forward bands x ∈ (0.44, 0.45) ∪
+(0.60, 0.61) and two sideways bands y ∈ (−0.08, −0.07) ∪ (0.07, 0.08) (taken literally they put
+the box where the peg spawns); per episode one band of each axis is chosen and a value drawn
+uniformly inside it, from the env's factor RNG. r = 1(‖peg head − s^g‖₂ ≤ 0.05), the plain
+Euclidean distance of the `pegHead` site (Meta-World's `obj_to_target` doubles y and z; `info` has
+both). Meta-World inserts from the side (its hole opens towards +x, the peg points along −x), so
+the bands are placed in one of two layouts (`layout=`):
+
+- surround (the default): the four goals surround the peg head's start as C.2's bands surround
+  their centre. The head starts at (−0.09, 0.525, 0.205); the goal s^g is the centre of the hole's
+  mouth, at x = −0.12 (the box's face 3 cm in front of the head), y = forward (bands 0.44–0.45 and
+  0.60–0.61 lie 8 cm either side of 0.525) and z = 0.205 + sideways (the upper boxes float, the
+  lower ones stand on the table). Every goal lies 11–12 cm from the start; θ^r = goal_y, goal_z.
+- table: Meta-World's own geometry, the box on the table at y = forward, x = −0.30 + sideways
+  (Meta-World's box range is x ∈ [−0.35, −0.25], y ∈ [0.40, 0.70]), the goal its hole site
+  box + (0.03, 0, 0.13), 7 cm inside the box; the head starts at (−0.09, 0.525, 0.127), 13–27 cm
+  from the goals, all of them on one side. θ^r = goal_x, goal_y, goal_z.
+
+docs/sawyer_peg.md measures both (a random policy's success per band, the Oracle learning).
 
 The episode starts with the peg in the gripper, as in the appendix: before the first step, and
-counted in neither the episode length nor the global step, a goal-independent pre-roll of 34
+counted in neither the episode length nor the global step, a goal-independent pre-roll of
 Meta-World steps (not rendered) closes the gripper on the peg, which lies across the table at
-(0.015, 0.525) — 2 cm clear of the nearest box, midway between the forward bands — and lifts it
-until its head is at the hole's height (z 0.13). Every episode starts from the same state. From
-there Meta-World's expert `SawyerPegInsertionSideV3Policy` first scores after 20 steps (nearest
-band) to 39–43 (far sideways and far forward), so it often misses the 40-step window;
-`SawyerPegTask.scripted_action`, the project's oracle controller, scores in 20–26 steps in all four.
+(0.015, 0.525) — clear of every box — and lifts it until its head is at the start height. Every
+episode starts from the same state. `SawyerPegTask.scripted_action`, the project's oracle
+controller, scores within 9 steps (surround) or 20–26 steps (table) in all four bands; in the
+table layout Meta-World's expert `SawyerPegInsertionSideV3Policy` first scores after 20 steps
+(nearest band) to 39–43 (far sideways and far forward), so it often misses the 40-step window.
 
 Sawyer-Reaching (150 steps, θ^r = goal_x, goal_y, goal_z): goal = centre + offset, the offset
 C.2's s^g_i = [0.1 |cos(0.2 i)|, 0.1 sin(0.5 i), 0.2] in (forward, sideways, up) and the centre
@@ -73,8 +82,9 @@ PEG_FORWARD_BANDS = ((0.44, 0.45), (0.60, 0.61))
 PEG_SIDEWAYS_BANDS = ((-0.08, -0.07), (0.07, 0.08))
 """Appendix y ranges; Meta-World box x − PEG_BOX_CENTRE_X."""
 PEG_BOX_CENTRE_X = -0.30
+"""The table layout's box x at sideways 0 (the middle of Meta-World's box range)."""
 HOLE_OFFSET = np.array([0.03, 0.0, 0.13])
-"""Meta-World's hole (goal) site relative to the box."""
+"""Meta-World's hole site (its target, 7 cm inside the box) relative to the box."""
 PEG_EPISODE_LENGTH = 40
 SUCCESS_RADIUS = 0.05
 """Both tasks' success distance (the appendix's peg reward radius)."""
@@ -91,6 +101,17 @@ MOCAP_SAG = np.array([0.0, 0.0, 0.005])
 """How far the hand hangs below its mocap set point at rest (gravity against the weld)."""
 HOLE_FACE = 0.07
 """The box's face lies this far in front of (+x of) the hole site."""
+HOLE_MOUTH = HOLE_OFFSET + np.array([HOLE_FACE, 0.0, 0.0])
+"""The centre of the hole's opening on the box's face, relative to the box."""
+PEG_LAYOUTS = ("surround", "table")
+PEG_REWARDS = ("shaped", "indicator")
+SURROUND_HEAD = np.array([-0.09, 0.525, 0.205])
+"""Surround layout: where the grasped peg's head starts, the centre of the four goals."""
+SURROUND_GAP = 0.03
+"""Surround layout: the box's face lies this far in front of (−x of) the peg head's start."""
+LIFT_MOCAP_Z_SURROUND = LIFT_MOCAP_Z + SURROUND_HEAD[2] - HOLE_OFFSET[2]
+PREROLL_LIFT_SURROUND = PREROLL_LIFT + 8
+"""8 more steps for the 7.5 cm more of lift (the mocap moves at most 1 cm a step)."""
 
 REACH_CENTRE = np.array([0.0, 0.75, 0.0])
 REACH_PUCK = np.array([0.0, 0.55, 0.02])
@@ -105,17 +126,22 @@ def _state_names(obj: str) -> tuple[str, ...]:
     return current + tuple(f"prev_{name}" for name in previous)
 
 
-def sample_peg_goal(rng: np.random.Generator) -> np.ndarray:
-    """One episode's goal (hole xyz) from the four mapped bands, drawn with `rng` only."""
+def sample_peg_goal(rng: np.random.Generator, layout: str = "surround") -> np.ndarray:
+    """One episode's goal xyz from the four mapped bands, drawn with `rng` only: the hole's
+    mouth around the peg head's start (surround) or Meta-World's hole site (table)."""
     forward_band, sideways_band = rng.integers(0, 2, size=2)
     forward = rng.uniform(*PEG_FORWARD_BANDS[forward_band])
     sideways = rng.uniform(*PEG_SIDEWAYS_BANDS[sideways_band])
+    if layout == "surround":
+        mouth_x = SURROUND_HEAD[0] - SURROUND_GAP
+        return np.array([mouth_x, forward, SURROUND_HEAD[2] + sideways])
     return np.array([PEG_BOX_CENTRE_X + sideways, forward, 0.0]) + HOLE_OFFSET
 
 
-def peg_box(goal: np.ndarray) -> np.ndarray:
-    """The box position whose hole is at `goal`."""
-    return np.asarray(goal, dtype=np.float64) - HOLE_OFFSET
+def peg_box(goal: np.ndarray, layout: str = "surround") -> np.ndarray:
+    """The box position whose hole's mouth (surround) or hole site (table) is at `goal`."""
+    return np.asarray(goal, dtype=np.float64) - (HOLE_MOUTH if layout == "surround"
+                                                 else HOLE_OFFSET)
 
 
 def reach_goal(episode: int) -> np.ndarray:
@@ -124,11 +150,13 @@ def reach_goal(episode: int) -> np.ndarray:
     return REACH_CENTRE + np.array([sideways, forward, up])
 
 
-def _goal_schedule(goal: Callable[[int, np.random.Generator], np.ndarray],
-                   formula: str) -> sch.FactorSchedule:
+def _goal_schedule(goal: Callable[[int, np.random.Generator], np.ndarray], formula: str,
+                   names: tuple[str, ...] = GOAL_NAMES) -> sch.FactorSchedule:
+    """θ^r = the goal's coordinates `names` (of goal_x, goal_y, goal_z) per episode."""
+    index = [GOAL_NAMES.index(name) for name in names]
     return sch.FactorSchedule(
-        GOAL_NAMES, sch.ACROSS_EPISODE,
-        lambda i, t, rng: dict(zip(GOAL_NAMES, goal(i, rng), strict=True)), formula)
+        names, sch.ACROSS_EPISODE,
+        lambda i, t, rng: dict(zip(names, goal(i, rng)[index], strict=True)), formula)
 
 
 class _SawyerTask(NonStationaryEnv):
@@ -139,7 +167,7 @@ class _SawyerTask(NonStationaryEnv):
 
     def __init__(self, *, schedule: sch.FactorSchedule, episode_length: int, obj: str,
                  obj_start: np.ndarray, pixels: bool, image_size: int, frame_stack: int,
-                 camera: str | None, fast_render: bool) -> None:
+                 camera: str | None, fast_render: bool, action_dim: int = 4) -> None:
         # No render_mode: Meta-World's MujocoRenderer then never builds a viewer (GL context).
         self._mw = ALL_V3_ENVIRONMENTS[self.env_name]()
         self._mw._set_task_called = True
@@ -157,9 +185,9 @@ class _SawyerTask(NonStationaryEnv):
         self._camera: MujocoCamera | None = None
         self.state_names = _state_names(obj)
         super().__init__(
-            schedules=(schedule,), theta_s_names=(), theta_r_names=GOAL_NAMES,
+            schedules=(schedule,), theta_s_names=(), theta_r_names=schedule.names,
             episode_length=episode_length,
-            action_space=gym.spaces.Box(-1.0, 1.0, (4,), np.float32),
+            action_space=gym.spaces.Box(-1.0, 1.0, (action_dim,), np.float32),
             pixels=pixels, image_size=image_size, frame_stack=frame_stack)
 
     def _mw_reset(self, rand_vec: np.ndarray) -> np.ndarray:
@@ -232,56 +260,84 @@ class SawyerPegTask(_SawyerTask):
 
     def __init__(self, *, pixels: bool = False, image_size: int = 64, frame_stack: int = 4,
                  camera: str | None = None, fast_render: bool = True,
-                 episode_length: int = PEG_EPISODE_LENGTH) -> None:
-        schedule = _goal_schedule(
-            lambda i, rng: sample_peg_goal(rng),
-            "box = (-0.30 + U(band y), U(band x), 0) per episode, bands x (0.44,0.45)|(0.6,0.61), "
-            "y (-0.08,-0.07)|(0.07,0.08); goal = box + (0.03, 0, 0.13)")
+                 episode_length: int = PEG_EPISODE_LENGTH, layout: str = "surround",
+                 reward: str = "shaped", hold_peg: bool = True) -> None:
+        for name, value, allowed in (("layout", layout, PEG_LAYOUTS),
+                                     ("reward", reward, PEG_REWARDS)):
+            if value not in allowed:
+                raise ValueError(f"sawyer_peg's {name} is {value!r}: use one of "
+                                 f"{', '.join(allowed)} (--task-options {name}=...)")
+        self.layout, self.reward, self.hold_peg = layout, reward, hold_peg
+        if layout == "surround":
+            schedule = _goal_schedule(
+                lambda i, rng: sample_peg_goal(rng, layout),
+                "hole mouth = (-0.12, U(band x), 0.205 + U(band y)) per episode, bands x "
+                "(0.44,0.45)|(0.6,0.61), y (-0.08,-0.07)|(0.07,0.08), around the peg head's "
+                "start (-0.09, 0.525, 0.205)", names=("goal_y", "goal_z"))
+        else:
+            schedule = _goal_schedule(
+                lambda i, rng: sample_peg_goal(rng, layout),
+                "box = (-0.30 + U(band y), U(band x), 0) per episode, bands x (0.44,0.45)|"
+                "(0.6,0.61), y (-0.08,-0.07)|(0.07,0.08); goal = box + (0.03, 0, 0.13)")
         super().__init__(schedule=schedule, episode_length=episode_length, obj="peg",
                          obj_start=PEG_START, pixels=pixels, image_size=image_size,
-                         frame_stack=frame_stack, camera=camera, fast_render=fast_render)
+                         frame_stack=frame_stack, camera=camera, fast_render=fast_render,
+                         action_dim=3 if hold_peg else 4)
+
+    def _goal_of(self, theta: Mapping[str, float]) -> np.ndarray:
+        if self.layout == "table":
+            return super()._goal_of(theta)
+        return np.array([SURROUND_HEAD[0] - SURROUND_GAP, theta["goal_y"], theta["goal_z"]])
 
     def _place_goal(self) -> None:
         super()._place_goal()
-        self._mw.model.body("box").pos = peg_box(self._goal)
+        self._mw.model.body("box").pos = peg_box(self._goal, self.layout)
 
     def _reset_sim(self, rng: np.random.Generator) -> None:
         self._goal = self._goal_of(self.theta)
-        box = peg_box(self._goal)
+        box = peg_box(self._goal, self.layout)
         if np.linalg.norm(PEG_START[:2] - box[:2]) < 0.1:
             raise ValueError(f"box {box} is within 0.1 m of the peg; Meta-World would loop forever")
         self._mw.hand_init_pos = GRASP_HAND.copy()
         obs = self._mw_reset(np.concatenate([PEG_START, box]))
-        for step in range(PREROLL_CLOSE + PREROLL_LIFT):
+        lift_z, lift_steps = ((LIFT_MOCAP_Z_SURROUND, PREROLL_LIFT_SURROUND)
+                              if self.layout == "surround" else (LIFT_MOCAP_Z, PREROLL_LIFT))
+        for step in range(PREROLL_CLOSE + lift_steps):
             mocap = GRASP_HAND.copy()
-            mocap[2] = LIFT_MOCAP_Z if step >= PREROLL_CLOSE else GRASP_MOCAP_Z
+            mocap[2] = lift_z if step >= PREROLL_CLOSE else GRASP_MOCAP_Z
             obs = self._mw.step(np.r_[self._mocap_action(mocap), 1.0])[0]
         self._obs = obs
 
     def _step_sim(self, action: np.ndarray) -> tuple[float, dict[str, Any]]:
+        if self.hold_peg:  # the gripper stays shut on the peg
+            action = np.r_[action, 1.0]
         self._obs, _, _, _, mw_info = self._mw.step(action)
         distance = float(np.linalg.norm(self._mw._get_site_pos("pegHead") - self._goal))
         success = distance <= SUCCESS_RADIUS
-        info = {"goal": self._goal.copy(), "box": peg_box(self._goal), "success": success,
-                "peg_to_goal": distance, "obj_to_target": float(mw_info["obj_to_target"])}
-        return float(success), info
+        info = {"goal": self._goal.copy(), "box": peg_box(self._goal, self.layout),
+                "success": success, "peg_to_goal": distance,
+                "obj_to_target": float(mw_info["obj_to_target"])}
+        return float(success) - (distance if self.reward == "shaped" else 0.0), info
 
     def _task_info(self) -> dict[str, Any]:
-        return {**super()._task_info(), "box": peg_box(self._goal)}
+        return {**super()._task_info(), "box": peg_box(self._goal, self.layout)}
 
     def scripted_action(self) -> np.ndarray:
         """An oracle insertion controller (it reads the goal): for tests and demonstrations.
 
-        It lines the peg head up 2 cm in front of the hole's face (y, z within 8 mm; the hole
-        leaves 1.5 cm), then pushes it in; the mocap moves straight to each set point, so the hand
-        does not overshoot.
+        It lines the peg head up 2 cm in front of the hole's mouth (y, z within 8 mm; the hole
+        leaves 1.5 cm), then pushes it 3 cm past the goal (the mouth, or the table layout's hole
+        site); the mocap moves straight to each set point, so the hand does not overshoot.
         """
         head = self._mw._get_site_pos("pegHead")
         hand = self._mw.data.body("hand").xpos
-        aligned = np.max(np.abs(head[1:] - self._goal[1:])) <= 0.008
-        entered = head[0] < self._goal[0] + HOLE_FACE
-        target = self._goal + np.array([-0.03 if aligned or entered else 0.09, 0.0, 0.0])
-        return np.r_[self._mocap_action(target + hand - head + MOCAP_SAG), 1.0].astype(np.float32)
+        mouth = peg_box(self._goal, self.layout) + HOLE_MOUTH
+        aligned = np.max(np.abs(head[1:] - mouth[1:])) <= 0.008
+        entered = head[0] < mouth[0]
+        target = (self._goal - np.array([0.03, 0.0, 0.0]) if aligned or entered
+                  else mouth + np.array([0.02, 0.0, 0.0]))
+        move = self._mocap_action(target + hand - head + MOCAP_SAG)
+        return (move if self.hold_peg else np.r_[move, 1.0]).astype(np.float32)
 
 
 class SawyerReachTask(_SawyerTask):

@@ -30,6 +30,7 @@ from pixel_fans.run.config import (
     FLAT_NAMES,
     PRESETS,
     SWITCHES,
+    EnvConfig,
     TrainConfig,
     get_path,
     is_optional,
@@ -135,13 +136,15 @@ def build_parser(defaults: TrainConfig) -> argparse.ArgumentParser:
 
 
 def _base_config(argv: Sequence[str]) -> TrainConfig:
-    """The preset's config, or the `--config` file's (without its run dir)."""
+    """The preset's config with the task's defaults, or the `--config` file's (without its run
+    dir)."""
     first = OneLineParser(prog=PROG, add_help=False)
     first.add_argument("--preset", choices=list(PRESETS))
     first.add_argument("--config", type=Path)
+    first.add_argument("--task", "--env.task", dest="task", default=EnvConfig.task)
     known = first.parse_known_args(argv)[0]
     if known.config is None:
-        return preset_config(known.preset or default_preset())
+        return preset_config(known.preset or default_preset(), known.task)
     if known.preset is not None:
         first.error("--preset and --config both give the defaults; drop one of them")
     try:

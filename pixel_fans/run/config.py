@@ -223,10 +223,35 @@ PRESETS: dict[str, dict[str, Any]] = {
 """Each preset's values over the dataclass defaults, by path (a section name sets it whole)."""
 
 
-def preset_config(preset: str) -> TrainConfig:
-    """The dataclass defaults with `preset` applied."""
-    return with_values(TrainConfig(preset=preset),  # type: ignore[arg-type]
-                       {**PRESETS[preset], "model.mask_anneal_steps": None})
+TASK_DEFAULTS: dict[str, dict[str, Any]] = {
+    # The shaped peg reward is about -0.1 a step until the goal is reached; SAC's entropy bonus
+    # at α = 1 drowned it: the symbolic Oracle's success after 30k steps was 1.0 / 0.2 / 0.45
+    # (seeds 0-2) at α = 1, and 1.0 on all three by 10.8k at α = 0.1 (docs/sawyer_peg.md).
+    "sawyer_peg": {"sac.init_alpha": 0.1},
+}
+"""Each task's values over its preset's, by path: they follow the task (`with_values`)."""
+TASK_FOLLOWING = tuple(sorted({path for values in TASK_DEFAULTS.values() for path in values}))
+"""The paths some task sets."""
+
+
+def preset_config(preset: str, task: str | None = None) -> TrainConfig:
+    """The dataclass defaults with `preset` and the default task's `TASK_DEFAULTS` applied, then
+    `task` (its own defaults following it)."""
+    config = with_values(TrainConfig(preset=preset),  # type: ignore[arg-type]
+                         {**PRESETS[preset], "model.mask_anneal_steps": None,
+                          **TASK_DEFAULTS.get(EnvConfig.task, {})})
+    return config if task is None else with_values(config, {"env.task": task})
+
+
+def _preset_value(preset: str, path: str) -> Any:
+    """The value `preset` gives `path` (its section's, or the dataclass default)."""
+    values = PRESETS.get(preset, {})
+    section, _, leaf = path.partition(".")
+    if path in values:
+        return values[path]
+    if section in values:
+        return getattr(values[section], leaf)
+    return get_path(TrainConfig(), path)
 
 
 def with_values(config: TrainConfig, values: Mapping[str, Any]) -> TrainConfig:
@@ -234,7 +259,9 @@ def with_values(config: TrainConfig, values: Mapping[str, Any]) -> TrainConfig:
     `no_masks`) replaced, checked against their types.
 
     `model.mask_anneal_steps` follows the initialisation (the updates after the mask warm-up)
-    wherever those change and it is not given itself; None also asks for it.
+    wherever those change and it is not given itself; None also asks for it. Where the task
+    changes, each path of `TASK_FOLLOWING` not given itself takes the new task's
+    `TASK_DEFAULTS` value, or else the preset's.
     """
     paths: dict[str, Any] = {}
     for name, value in values.items():
@@ -245,6 +272,11 @@ def with_values(config: TrainConfig, values: Mapping[str, Any]) -> TrainConfig:
         else:
             path = FLAT_NAMES.get(name, name)
         paths[path] = value
+    task = paths.get("env.task")
+    if task is not None and task != config.env.task:
+        for path in TASK_FOLLOWING:
+            paths.setdefault(path, TASK_DEFAULTS.get(task, {}).get(
+                path, _preset_value(config.preset, path)))
     anneal = "model.mask_anneal_steps"
     if paths.get(anneal, 0) is None or (anneal not in paths and {
             "run.init_updates", "model.mask_warmup_steps", "model"} & set(paths)):

@@ -51,8 +51,8 @@ def test_task_options_parse_and_name_what_a_task_takes() -> None:
     assert parse_task_options("sawyer_peg", None) == {}
     assert parse_task_options("gym:Pendulum-v1", "g=5.0,render_mode=rgb_array") == {
         "g": 5.0, "render_mode": "rgb_array"}  # any gym.make argument
-    with pytest.raises(ValueError,
-                       match=r"sawyer_peg has no option degree \(its options: episode_length\)"):
+    with pytest.raises(ValueError, match=r"sawyer_peg has no option degree "
+                       r"\(its options: episode_length, layout, reward, hold_peg\)"):
         parse_task_options("sawyer_peg", "degree=1")
     with pytest.raises(ValueError, match="image_size is set by the run's own flags"):
         parse_task_options("gym:Pendulum-v1", "image_size=16")

@@ -127,16 +127,27 @@ def test_the_reach_goal_marker_is_hidden_in_pixels_unless_asked(show_goal: bool)
     assert np.array_equal(frames[0], frames[1]) != show_goal
 
 
-@pytest.mark.parametrize("task", ["sawyer_reach", "sawyer_peg"])
-def test_sawyer_rewards_read_the_hand_or_peg_and_the_goal_only(task: str) -> None:
-    action = np.array([0.5, -0.3, 0.2, 1.0], np.float32)
-    for goal_x in (-0.1, 0.05) if task == "sawyer_reach" else (-0.34, -0.2):
-        goal = {"goal_x": goal_x, "goal_y": 0.8 if task == "sawyer_reach" else 0.45,
-                "goal_z": 0.2 if task == "sawyer_reach" else 0.13}
-        obs, reward, _, env = _held_step(task, goal, action)
+SAWYER_CASES = {  # task options → the goals to pin (the surround mouth's x is fixed at -0.12)
+    "reach": ("sawyer_reach", {},
+              [{"goal_x": x, "goal_y": 0.8, "goal_z": 0.2} for x in (-0.1, 0.05)]),
+    "peg": ("sawyer_peg", {}, [{"goal_y": 0.45, "goal_z": 0.13}, {"goal_y": 0.6, "goal_z": 0.28}]),
+    "peg_table": ("sawyer_peg", {"layout": "table", "reward": "indicator", "hold_peg": False},
+                  [{"goal_x": x, "goal_y": 0.45, "goal_z": 0.13} for x in (-0.34, -0.2)]),
+}
+
+
+@pytest.mark.parametrize("case", SAWYER_CASES)
+def test_sawyer_rewards_read_the_hand_or_peg_and_the_goal_only(case: str) -> None:
+    task, options, goals = SAWYER_CASES[case]
+    for goal in goals:
+        xyz = np.array([goal.get("goal_x", -0.12), goal["goal_y"], goal["goal_z"]])
+        action = np.array([0.5, -0.3, 0.2, 1.0], np.float32)
+        obs, reward, _, env = _held_step(task, goal, action[:3 if case == "peg" else 4],
+                                         **options)
         distance = float(np.linalg.norm(
             (obs[:3] if task == "sawyer_reach" else env.unwrapped._mw._get_site_pos("pegHead"))
-            - np.array(list(goal.values()))))
+            - xyz))
         env.close()
-        expected = -distance if task == "sawyer_reach" else float(distance <= 0.05)
+        expected = {"reach": -distance, "peg": float(distance <= 0.05) - distance,
+                    "peg_table": float(distance <= 0.05)}[case]
         assert reward == pytest.approx(expected, abs=1e-6)

@@ -10,12 +10,14 @@ from pathlib import Path
 import pytest
 from run_helpers import metrics
 
+from pixel_fans.agent.sac import SACConfig
 from pixel_fans.model import FNVAEConfig
 from pixel_fans.run.cli import parse_config
 from pixel_fans.run.config import (
     FLAT_NAMES,
     NOT_HASHED,
     SWITCHES,
+    TASK_DEFAULTS,
     TrainConfig,
     config_hash,
     get_path,
@@ -87,6 +89,29 @@ def test_the_mask_anneal_follows_the_initialisation_unless_given() -> None:
         .model.mask_anneal_steps == 40
     assert parse_config(["--init-updates", "50", "--model.mask-anneal-steps", "7"]) \
         .model.mask_anneal_steps == 7
+
+
+def test_a_tasks_defaults_sit_between_the_preset_and_the_flags(tmp_path: Path) -> None:
+    peg = TASK_DEFAULTS["sawyer_peg"]["sac.init_alpha"]
+    assert peg != SACConfig().init_alpha
+    assert parse_config([]).sac.init_alpha == peg  # sawyer_peg is the default task
+    assert parse_config(["--env.task", "sawyer_peg"]).sac.init_alpha == peg
+    assert parse_config(["--task", "half_cheetah_wind_aep"]).sac.init_alpha == 1.0
+    assert parse_config(["--task", "sawyer_peg", "--sac.init-alpha", "0.5"]).sac.init_alpha == 0.5
+    assert preset_config("debug").sac.init_alpha == peg
+    assert preset_config("debug", "sawyer_reach").sac.init_alpha == 1.0
+    # they follow the task wherever it changes, unless given
+    reach = with_values(preset_config("debug"), {"task": "sawyer_reach"})
+    assert reach.sac.init_alpha == 1.0 and reach.sac.batch_size == 32  # the preset's other values
+    assert with_values(reach, {"task": "sawyer_peg"}).sac.init_alpha == peg
+    given = with_values(reach, {"task": "sawyer_peg", "sac.init_alpha": 0.3})
+    assert given.sac.init_alpha == 0.3
+    assert with_values(given, {"task": "sawyer_peg"}).sac.init_alpha == 0.3  # no change: kept
+    # config.json holds it: a --config of a peg run keeps it, unless it names another task
+    (tmp_path / "config.json").write_text(given.to_json())
+    assert parse_config(["--config", str(tmp_path / "config.json")]).sac.init_alpha == 0.3
+    again = parse_config(["--config", str(tmp_path / "config.json"), "--task", "sawyer_reach"])
+    assert again.sac.init_alpha == 1.0 and again.env.task == "sawyer_reach"
 
 
 def test_a_flat_config_file_reads_as_it_was_trained() -> None:

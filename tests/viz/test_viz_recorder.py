@@ -69,7 +69,7 @@ def record_sawyer_run(path: Path) -> dict:
         obs, info = env.reset()
         total, done = 0.0, False
         while not done:
-            obs, reward, terminated, truncated, info = env.step(rng.uniform(-1, 1, 4))
+            obs, reward, terminated, truncated, info = env.step(rng.uniform(-1, 1, spec.action_dim))
             done, step, total = terminated or truncated, step + 1, total + float(reward)
             recorder.set_time(step, info["episode"])
             frame = obs[-1]
@@ -114,7 +114,8 @@ def test_every_entity_has_its_rows_on_step_and_episode(sawyer_run: tuple[Path, d
     per_episode = {"train/episode_return", "train/success", "eval/return", "masks/heatmaps",
                    "graph", *(f"masks/{k.replace('->', '_to_')}" for k in run["graph"]["masks"])}
     per_n = [f"frames/main/{kind}" for kind in ("observation", "reconstruction", "prediction")]
-    per_n += ["theta/s/inferred_0", *(f"theta/r/inferred_{i}" for i in range(3)),
+    per_n += ["theta/s/inferred_0",
+              *(f"theta/r/inferred_{i}" for i in range(len(run["spec"].theta_r_names))),
               *(f"theta/r/true_{name}" for name in run["spec"].theta_r_names),
               "loss/rec_obs", "loss/pred_obs", "loss/kl", "sac/alpha", "sac/entropy",
               "perf/steps_per_s", "positions/goal", "positions/end_effector", "positions/path"]

@@ -162,7 +162,7 @@ def test_training_recording_holds_every_entity_at_the_configured_rows(trained: T
     summary = summarize(rrd)  # rerun.chunk.RrdReader underneath
     assert summary.blueprints == 1
     want = expected_rows(config, spec.episode_length)
-    assert {f"theta/r/true_{n}" for n in ("goal_x", "goal_y", "goal_z")} <= set(
+    assert {f"theta/r/true_{n}" for n in ("goal_y", "goal_z")} <= set(
         trained.theta_entities())
     for entity in FRAMES + POSITIONS:
         check_entity(summary, entity, want["views"])
