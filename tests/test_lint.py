@@ -1,4 +1,4 @@
-"""The package and tests pass ruff (so the test command also lints)."""
+"""The package and tests pass ruff, and the package mypy (so the test command also lints)."""
 
 import shutil
 import subprocess
@@ -15,4 +15,10 @@ def test_ruff_clean() -> None:
         pytest.fail("ruff is not installed: run `bash scripts/setup.sh` (it installs .[test])")
     result = subprocess.run([sys.executable, "-m", "ruff", "check", "pixel_fans", "tests"],
                             cwd=ROOT, capture_output=True, text=True)
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_mypy_clean() -> None:
+    result = subprocess.run([sys.executable, "-m", "mypy", "pixel_fans"], cwd=ROOT,
+                            capture_output=True, text=True)
     assert result.returncode == 0, result.stdout + result.stderr

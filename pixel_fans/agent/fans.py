@@ -12,7 +12,9 @@ initialisation's episodes (`agent/inputs.py`); before that `act` refuses.
 
 With `overlap_model_updates` an FN-VAE update of policy learning runs on its own thread
 (`start_model_update` … `finish_model_update`) beside the acting and SAC updates of the steps
-after it: torch releases the GIL in its kernels, so a second core does the model's work. Acting
+after it: torch releases the GIL in its kernels, so a second core does the model's work. With
+`update_process` (on the CPU) it runs in a worker process instead (`agent/update_worker.py`),
+whose Python does not wait for the main thread's; `close` ends it. Acting
 then reads a copy of the model (`acting_model`), brought up to date only at `sync_acting_model`,
 which the loop calls at fixed steps: what the agent does never depends on thread timing, and a
 resumed run repeats an uninterrupted one exactly.
@@ -35,6 +37,7 @@ from pixel_fans.agent.perception import Percept, Perception
 from pixel_fans.agent.relabel import relabel_replay
 from pixel_fans.agent.replay import ReplayBuffer
 from pixel_fans.agent.sac import SAC, SACBatch, SACConfig
+from pixel_fans.agent.update_worker import UpdateWorker
 from pixel_fans.envs.spec import EnvSpec
 from pixel_fans.model import FNVAE, FNVAEConfig
 from pixel_fans.model.training import ModelUpdater, chain_carry, to_model_batch
@@ -85,6 +88,9 @@ class AgentConfig:
     overlap_model_updates: bool = False
     """Run policy learning's FN-VAE updates on their own thread, acting on a copy of the model
     synced at `sync_acting_model` (see the module docstring)."""
+    update_process: bool = False
+    """With `overlap_model_updates` on the CPU: in a worker process, not a thread
+    (`agent/update_worker.py`)."""
 
     def uses_model(self, spec: EnvSpec) -> bool:
         """FANS-RL always has an FN-VAE; the baselines only on pixels, for the latent state."""
@@ -113,6 +119,7 @@ class Agent:
                              else self.model)
         """The model acting reads: `model` itself, or with overlapping updates its copy."""
         self._update_thread: threading.Thread | None = None
+        self._worker: UpdateWorker | None = None  # started at the first update it runs
         self._update_error: BaseException | None = None
         self._model_losses: dict[str, float] | None = None  # of the last update, uncollected
         self._update_seconds = 0.0  # in joined model updates since `take_update_seconds`
@@ -184,6 +191,7 @@ class Agent:
         carried into it and after `burn_in` slots of burn-in (fewer where the replay is
         short)."""
         assert self.updater is not None, "this agent has no model"
+        assert self._worker is None, "the update worker owns the optimiser"
         return self.updater.update(*self._model_batch(replay, rng, sequence_length, batch_size,
                                                       burn_in))
 
@@ -191,9 +199,14 @@ class Agent:
                            sequence_length: int, batch_size: int, burn_in: int) -> None:
         """`update_model` on a batch sampled now, run on its own thread with
         `overlap_model_updates` (else at once); `finish_model_update` collects its losses."""
-        assert self.updater is not None, "this agent has no model"
+        assert self.updater is not None and self.model is not None, "this agent has no model"
         self.join_model_update()
         batch = self._model_batch(replay, rng, sequence_length, batch_size, burn_in)
+        if self._in_process:
+            if self._worker is None:
+                self._worker = UpdateWorker(self.updater)
+            self._worker.start(*batch)
+            return
 
         def work() -> None:
             start = time.perf_counter()
@@ -217,6 +230,11 @@ class Agent:
         if self._update_thread is not None:
             self._update_thread.join()
             self._update_thread = None
+        if self._worker is not None and self._worker.pending:
+            assert self.updater is not None
+            updater = self.updater
+            (self._model_losses, updater.skipped_in_row, updater.skipped_total, updater.updates,
+             self._joined_seconds) = self._worker.result()
         self._update_seconds += self._joined_seconds
         self._joined_seconds = 0.0
         if self._update_error is not None:
@@ -293,13 +311,17 @@ class Agent:
         acting = (self.acting_model.state_dict()
                   if self.acting_model is not None and self.acting_model is not self.model
                   else None)
-        return {"model": self.updater.state_dict() if self.updater is not None else None,
+        model = self.updater.state_dict() if self.updater is not None else None
+        if self._worker is not None and model is not None:  # the optimiser lives there
+            model.update(self._worker.state()[0])
+        return {"model": model,
                 "sac": sac.state_dict(), "inputs": inputs.state_dict(),
                 "perception": self.perception.state_dict(), "acting_model": acting,
                 "model_losses": self._model_losses}
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         """Restore `state_dict()`'s parts; the graph is fixed, as after initialisation."""
+        self.close()  # a worker restarts from the restored state at its next update
         if self.updater is not None and self.model is not None:
             self.updater.load_state_dict(state["model"])
             self.model.freeze_graph()
@@ -315,6 +337,32 @@ class Agent:
         self.sac = SAC(self.inputs.input_dim, self.spec.action_dim, self.config.sac, self.device)
         self.sac.load_state_dict(state["sac"])
         self.perception.load_state_dict(state["perception"])
+
+    def scale_model_learning_rates(self, factor: float) -> None:
+        """Every FN-VAE learning rate ← its initial one × `factor`, between updates."""
+        assert self.updater is not None, "this agent has no model"
+        self.join_model_update()
+        self.updater.scale_learning_rates(factor)
+        if self._worker is not None:
+            self._worker.scale_learning_rates(factor)
+
+    def torch_rng_state(self) -> torch.Tensor:
+        """The global torch generator the model's updates draw from (the worker's, once it
+        runs them), for checkpoints."""
+        self.join_model_update()
+        return self._worker.state()[1] if self._worker is not None else torch.get_rng_state()
+
+    def close(self) -> None:
+        """Wait for the update in flight and end the update worker, if any (idempotent)."""
+        self.join_model_update()
+        if self._worker is not None:
+            self._worker.close()
+            self._worker = None
+
+    @property
+    def _in_process(self) -> bool:
+        return (self.config.overlap_model_updates and self.config.update_process
+                and self.device.type == "cpu")
 
     def _policy(self) -> tuple[PolicyInputs, SAC]:
         if self.inputs is None or self.sac is None:

@@ -78,6 +78,10 @@ class RunConfig:
     model_every steps' acting and SAC updates, with acting on the model as of the update before
     (one period behind), so nothing depends on thread timing; False: each update ends before
     the next step, as in Alg. A2 (docs/paper_map.md, departure 26)."""
+    update_process: bool = True
+    """With overlap_model_updates on the CPU, run the updates in a worker process (its own
+    interpreter, so its Python does not wait for acting's and SAC's) rather than a thread; the
+    numbers are the same (`agent/update_worker.py`)."""
     refresh_theta_every: int = 0
     """Policy steps between re-inferring the θ^s and θ^r of every replay slot (and pixel latent
     states) with the current FN-VAE, at the next episode end (0: never; Alg. A2 stores them once,
@@ -442,4 +446,5 @@ def agent_config(config: TrainConfig) -> AgentConfig:
     """The agent of a run: its method and the FN-VAE, SAC and policy sections."""
     return AgentConfig(method=config.method, model=config.model, sac=config.sac,
                        policy=config.policy,
-                       overlap_model_updates=config.run.overlap_model_updates)
+                       overlap_model_updates=config.run.overlap_model_updates,
+                       update_process=config.run.update_process)

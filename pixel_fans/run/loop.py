@@ -344,8 +344,7 @@ class Trainer:
                         self.agent.relabel(self.replay)
                 self._end_episode(episode_return, episode_success, length, next_info)
                 if self.agent.updater is not None and config.run.model_lr_decay < 1:
-                    self.agent.join_model_update()  # its optimiser is not touched mid-step
-                    self.agent.updater.scale_learning_rates(
+                    self.agent.scale_model_learning_rates(
                         config.run.model_lr_decay ** (self.episodes - config.run.init_episodes))
                 episode_return, episode_success, length = 0.0, False, 0
                 if self.policy_steps >= self.next_eval:
@@ -436,7 +435,7 @@ class Trainer:
             **self.agent.state_dict(),
             "replay": self.replay.state_dict(),
             "env": process_state(self.env),
-            "rng": rng_state(self.rng), "torch_rng": torch.get_rng_state(),
+            "rng": rng_state(self.rng), "torch_rng": self.agent.torch_rng_state(),
             "latest": dict(self.latest), "last_eval": dict(self.last_eval),
             "last_eval_step": self.last_eval_step,
             # so that a resumed run's recording file continues this one (viz/recording_files.py)
@@ -463,8 +462,8 @@ class Trainer:
         self.last_eval_step = int(state["last_eval_step"])
 
     def close(self) -> None:
-        with contextlib.suppress(Exception):  # the run is ending: only wait for the thread
-            self.agent.join_model_update()
+        with contextlib.suppress(Exception):  # the run is ending: only end the update
+            self.agent.close()
         if self.logger is not None:
             self.logger.close()
         self.env.close()

@@ -1,5 +1,6 @@
 """Overlapping FN-VAE updates (`AgentConfig.overlap_model_updates`): the update runs on its own
-thread, acting reads a copy synced only at fixed points, so runs stay exactly repeatable."""
+thread or in a worker process, acting reads a copy synced only at fixed points, so runs stay
+exactly repeatable, and the process gives the thread's numbers."""
 
 from __future__ import annotations
 
@@ -59,3 +60,32 @@ def test_without_overlap_acting_reads_the_model_itself_and_runs_repeat(tmp_path:
         assert trainer.agent.acting_model is trainer.agent.model
     finally:
         trainer.close()
+
+
+def test_the_update_process_gives_the_threads_numbers_and_resumes_exactly(tmp_path: Path) -> None:
+    overlapped = {"task": SYMBOLIC, "pixels": False, "run.overlap_model_updates": True,
+                  "run.model_lr_decay": 0.9}  # the learning-rate schedule reaches the worker
+    run(debug_config(tmp_path, "thread", **overlapped, **{"run.update_process": False}))
+    run(debug_config(tmp_path, "process", **overlapped))
+    assert metrics(tmp_path / "process") == metrics(tmp_path / "thread")
+    run(debug_config(tmp_path, "halves", **overlapped), stop_after=60)
+    run(debug_config(tmp_path, "halves", **overlapped, resume=str(tmp_path / "halves")))
+    assert metrics(tmp_path / "halves") == metrics(tmp_path / "process")
+
+
+def test_the_update_process_ends_with_the_run(tmp_path: Path) -> None:
+    config = debug_config(tmp_path, task=SYMBOLIC, pixels=False, overlap_model_updates=True)
+    seed_everything(config.run.seed)
+    (tmp_path / "run").mkdir()
+    trainer = Trainer(config, tmp_path / "run", torch.device("cpu"))
+    try:
+        trainer.initialise()
+        agent, run_config = trainer.agent, config.run
+        agent.start_model_update(trainer.replay, np.random.default_rng(0),
+                                 run_config.sequence_length, run_config.model_batch, 0)
+        worker = agent._worker
+        assert worker is not None and worker._process.is_alive()
+        assert "loss/total" in agent.finish_model_update()
+    finally:
+        trainer.close()
+    assert not worker._process.is_alive() and agent._worker is None
