@@ -91,6 +91,8 @@ class AgentConfig:
     update_process: bool = False
     """With `overlap_model_updates` on the CPU: in a worker process, not a thread
     (`agent/update_worker.py`)."""
+    model_bf16: bool = False
+    """FN-VAE losses under bf16 autocast (`ModelUpdater.bf16`)."""
 
     def uses_model(self, spec: EnvSpec) -> bool:
         """FANS-RL always has an FN-VAE; the baselines only on pixels, for the latent state."""
@@ -113,7 +115,8 @@ class Agent:
         self.spec, self.config, self.device, self.seed = spec, config, device, seed
         self.model = (FNVAE(spec, config.model).to(device) if config.uses_model(spec)
                       else None)
-        self.updater = ModelUpdater(self.model) if self.model is not None else None
+        self.updater = (ModelUpdater(self.model, config.model_bf16) if self.model is not None
+                        else None)
         self.acting_model = (copy.deepcopy(self.model)
                              if self.model is not None and config.overlap_model_updates
                              else self.model)

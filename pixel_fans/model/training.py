@@ -75,8 +75,10 @@ def burn_in_carry(model: FNVAE, batch: Mapping[str, torch.Tensor], chain: Carry 
 class ModelUpdater:
     """Adam on the FN-VAE's parameter groups; skips (and counts) non-finite updates."""
 
-    def __init__(self, model: FNVAE) -> None:
+    def __init__(self, model: FNVAE, bf16: bool = False) -> None:
         self.model = model
+        self.bf16 = bf16
+        """Compute the loss under bf16 autocast (the weights, gradients and Adam stay fp32)."""
         # fused: one kernel over every tensor (the per-tensor loop took 0.5 ms of Python each)
         self.optimizer = torch.optim.Adam(model.param_groups(), fused=True)
         for group in self.optimizer.param_groups:  # saved with the optimiser, so resumes keep it
@@ -90,10 +92,12 @@ class ModelUpdater:
         """One gradient step on `batch` from `carry` (None: a fresh one); the first `burn_in`
         steps of each sequence only move the carry (no gradient, posterior means, as acting).
         Returns `loss/<term>` values (or `model/skipped` when skipped)."""
-        batch, carry = burn_in_carry(self.model, batch, carry, burn_in)
-        self.model.train()
-        output = fnvae_loss(self.model, batch, carry)
-        total = output.total
+        device = next(self.model.parameters()).device.type
+        with torch.autocast(device, dtype=torch.bfloat16, enabled=self.bf16):
+            batch, carry = burn_in_carry(self.model, batch, carry, burn_in)
+            self.model.train()
+            output = fnvae_loss(self.model, batch, carry)
+        total = output.total.float()
         self.optimizer.zero_grad(set_to_none=True)
         if torch.isfinite(total):
             total.backward()

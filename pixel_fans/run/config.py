@@ -78,6 +78,10 @@ class RunConfig:
     model_every steps' acting and SAC updates, with acting on the model as of the update before
     (one period behind), so nothing depends on thread timing; False: each update ends before
     the next step, as in Alg. A2 (docs/paper_map.md, departure 26)."""
+    model_bf16: bool = False
+    """Compute the FN-VAE's losses under bf16 autocast (weights, gradients and Adam stay fp32):
+    about 1.3x faster pixel updates on a CPU with AMX (docs/results/train_speed.md); off by
+    default until its learning is measured."""
     update_process: bool = True
     """With overlap_model_updates on the CPU, run the updates in a worker process (its own
     interpreter, so its Python does not wait for acting's and SAC's) rather than a thread; the
@@ -447,4 +451,5 @@ def agent_config(config: TrainConfig) -> AgentConfig:
     return AgentConfig(method=config.method, model=config.model, sac=config.sac,
                        policy=config.policy,
                        overlap_model_updates=config.run.overlap_model_updates,
-                       update_process=config.run.update_process)
+                       update_process=config.run.update_process,
+                       model_bf16=config.run.model_bf16)
