@@ -200,8 +200,9 @@ class Agent:
 
     def start_model_update(self, replay: ReplayBuffer, rng: np.random.Generator,
                            sequence_length: int, batch_size: int, burn_in: int) -> None:
-        """`update_model` on a batch sampled now, run on its own thread with
-        `overlap_model_updates` (else at once); `finish_model_update` collects its losses."""
+        """`update_model` on a batch sampled now, run on its own thread (or in the worker
+        process) with `overlap_model_updates`, else at once; `finish_model_update` collects its
+        losses."""
         assert self.updater is not None and self.model is not None, "this agent has no model"
         self.join_model_update()
         batch = self._model_batch(replay, rng, sequence_length, batch_size, burn_in)

@@ -4,6 +4,8 @@ exactly repeatable, and the process gives the thread's numbers."""
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +24,10 @@ def _same_weights(a: torch.nn.Module, b: torch.nn.Module) -> bool:
                                                    b.state_dict().values(), strict=True))
 
 
-def test_acting_reads_the_model_as_of_the_last_sync(tmp_path: Path) -> None:
+@contextlib.contextmanager
+def _overlapping_trainer(tmp_path: Path) -> Iterator[Trainer]:
+    """An initialised debug trainer with overlapping updates (the worker process on the CPU),
+    one model update started; closed after."""
     config = debug_config(tmp_path, task=SYMBOLIC, pixels=False, overlap_model_updates=True)
     seed_everything(config.run.seed)
     (tmp_path / "run").mkdir()
@@ -32,16 +37,21 @@ def test_acting_reads_the_model_as_of_the_last_sync(tmp_path: Path) -> None:
         agent = trainer.agent
         assert agent.acting_model is not agent.model and agent.model is not None
         assert _same_weights(agent.acting_model, agent.model)  # synced as initialisation ends
-        run_config = config.run
         agent.start_model_update(trainer.replay, np.random.default_rng(0),
-                                 run_config.sequence_length, run_config.model_batch, 0)
+                                 config.run.sequence_length, config.run.model_batch, 0)
+        yield trainer
+    finally:
+        trainer.close()
+
+
+def test_acting_reads_the_model_as_of_the_last_sync(tmp_path: Path) -> None:
+    with _overlapping_trainer(tmp_path) as trainer:
+        agent = trainer.agent
         losses = agent.finish_model_update()
         assert "loss/total" in losses and agent.finish_model_update() == {}  # collected once
         assert not _same_weights(agent.acting_model, agent.model)  # one update behind
         agent.sync_acting_model()
         assert _same_weights(agent.acting_model, agent.model)
-    finally:
-        trainer.close()
 
 
 def test_without_overlap_acting_reads_the_model_itself_and_runs_repeat(tmp_path: Path) -> None:
@@ -74,18 +84,9 @@ def test_the_update_process_gives_the_threads_numbers_and_resumes_exactly(tmp_pa
 
 
 def test_the_update_process_ends_with_the_run(tmp_path: Path) -> None:
-    config = debug_config(tmp_path, task=SYMBOLIC, pixels=False, overlap_model_updates=True)
-    seed_everything(config.run.seed)
-    (tmp_path / "run").mkdir()
-    trainer = Trainer(config, tmp_path / "run", torch.device("cpu"))
-    try:
-        trainer.initialise()
-        agent, run_config = trainer.agent, config.run
-        agent.start_model_update(trainer.replay, np.random.default_rng(0),
-                                 run_config.sequence_length, run_config.model_batch, 0)
+    with _overlapping_trainer(tmp_path) as trainer:
+        agent = trainer.agent
         worker = agent._worker
         assert worker is not None and worker._process.is_alive()
         assert "loss/total" in agent.finish_model_update()
-    finally:
-        trainer.close()
     assert not worker._process.is_alive() and agent._worker is None
