@@ -109,6 +109,8 @@ SURROUND_HEAD = np.array([-0.09, 0.525, 0.205])
 """Surround layout: where the grasped peg's head starts, the centre of the four goals."""
 SURROUND_GAP = 0.03
 """Surround layout: the box's face lies this far in front of (−x of) the peg head's start."""
+SURROUND_MOUTH_X = SURROUND_HEAD[0] - SURROUND_GAP
+"""Surround layout: every goal's x (the hole's mouth), so not a change factor."""
 LIFT_MOCAP_Z_SURROUND = LIFT_MOCAP_Z + SURROUND_HEAD[2] - HOLE_OFFSET[2]
 PREROLL_LIFT_SURROUND = PREROLL_LIFT + 8
 """8 more steps for the 7.5 cm more of lift (the mocap moves at most 1 cm a step)."""
@@ -133,8 +135,7 @@ def sample_peg_goal(rng: np.random.Generator, layout: str = "surround") -> np.nd
     forward = rng.uniform(*PEG_FORWARD_BANDS[forward_band])
     sideways = rng.uniform(*PEG_SIDEWAYS_BANDS[sideways_band])
     if layout == "surround":
-        mouth_x = SURROUND_HEAD[0] - SURROUND_GAP
-        return np.array([mouth_x, forward, SURROUND_HEAD[2] + sideways])
+        return np.array([SURROUND_MOUTH_X, forward, SURROUND_HEAD[2] + sideways])
     return np.array([PEG_BOX_CENTRE_X + sideways, forward, 0.0]) + HOLE_OFFSET
 
 
@@ -287,7 +288,7 @@ class SawyerPegTask(_SawyerTask):
     def _goal_of(self, theta: Mapping[str, float]) -> np.ndarray:
         if self.layout == "table":
             return super()._goal_of(theta)
-        return np.array([SURROUND_HEAD[0] - SURROUND_GAP, theta["goal_y"], theta["goal_z"]])
+        return np.array([SURROUND_MOUTH_X, theta["goal_y"], theta["goal_z"]])
 
     def _place_goal(self) -> None:
         super()._place_goal()
