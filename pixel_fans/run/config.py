@@ -215,8 +215,9 @@ PRESETS: dict[str, dict[str, Any]] = {
               "run.model_batch": 4, "run.replay_size": 2_000, "run.eval_every": 60,
               "run.eval_episodes": 1, "run.checkpoint_every": 60, "run.log_every": 30,
               "run.rerun_every": 30,
-              # a tiny model's update is too short to pay for its thread (a debug run: 1.6 s
-              # without, 2.1-3.4 s with); the tests that need the overlap ask for it
+              # a tiny model's update is too short to pay for its thread or worker process (a
+              # debug run: 1.6 s without the thread, 2.1-3.4 s with); tests of the overlap ask
+              # for it
               "run.overlap_model_updates": False},
     # Sized from the measured cost of a pixel FN-VAE update at 32 px, batch 16 × 10 (about 2 s,
     # 300 + 500 of them); timed end to end, the Sawyer-Peg pixel run took 25 min on 2 cores.
