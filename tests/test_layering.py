@@ -1,10 +1,10 @@
 """The package's layering, read from its own imports: arrows only point down, and no circles.
 
-Floors, bottom up: `seeding`; `envs` and `encoders`; `model`; `agent`; `run`; `viz`, `bench` and
-`examples`; the entry points (`train`, `evaluate`, `plot`, the package `__init__`'s `load`). A
-module may import its own package and any floor below its own, never a floor above or a sibling
-package on its floor. Imports under `if TYPE_CHECKING:` are annotations only and are skipped;
-imports inside functions count.
+Floors, bottom up: `seeding`; `envs` and `encoders`; `model`; `agent`; `run`; `viz`, `bench`,
+`examples`, `sweep` and `report`; the entry points (`train`, `evaluate`, `plot`, the package
+`__init__`'s `load`). A module may import its own package and any floor below its own, never a
+floor above or a sibling package on its floor. Imports under `if TYPE_CHECKING:` are annotations
+only and are skipped; imports inside functions count.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ FLOORS = {
     "model": 2,
     "agent": 3,
     "run": 4,
-    "viz": 5, "bench": 5, "examples": 5,
+    "viz": 5, "bench": 5, "examples": 5, "sweep": 5, "report": 5,
     "train": 6, "evaluate": 6, "plot": 6, "__init__": 6,
 }
 MAX_ROOT_MODULES = 4

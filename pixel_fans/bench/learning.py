@@ -17,8 +17,6 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
-import subprocess
-import sys
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -26,18 +24,17 @@ from math import nan
 from pathlib import Path
 from typing import TypeVar
 
-from pixel_fans.run.config import TrainConfig
+from pixel_fans.run.jobs import train_run
+from pixel_fans.run.results import final_row
 
 METHODS = ("fans", "sac", "oracle")
 
 
 def final_return(run_dir: Path) -> float | None:
-    """The run's `final/return`, the last row of its metrics.jsonl; None while it has not
-    finished (also while a finished run is being trained on: its rows follow the old final one)."""
+    """The run's `final/return` (`run.results.final_row`); None while it has not finished."""
     metrics = run_dir / "metrics.jsonl"
-    lines = metrics.read_text().splitlines() if metrics.exists() else []
-    last = json.loads(lines[-1]) if lines else {}
-    return float(last["final/return"]) if "final/return" in last else None
+    row = final_row(metrics.read_text()) if metrics.exists() else None
+    return float(row["final/return"]) if row is not None else None
 
 
 def mean_eval_return(run_dir: Path) -> float:
@@ -51,30 +48,14 @@ def mean_eval_return(run_dir: Path) -> float:
     return statistics.mean(by_step.values())
 
 
-def train_run(run_dir: Path, command: list[str], steps: int) -> tuple[float, bool]:
-    """A `python -m pixel_fans.train` run of `steps` policy steps into `run_dir`: read if it
-    finished them, resumed to them if it has a checkpoint (so a finished shorter run trains on),
-    else started with `command` (output appended to RUN_DIR.log).
-
-    Returns its final return and whether this call trained (False: a finished run was read)."""
-    saved = run_dir / "config.json"
-    budget = TrainConfig.from_json(saved.read_text()).run.total_steps if saved.is_file() else None
-    if budget is not None and budget > steps:
-        raise RuntimeError(f"{run_dir} holds a run of {budget} steps, more than the {steps} "
-                           "asked for; give another --out")
-    finished = final_return(run_dir)
-    if finished is not None and budget == steps:
-        return finished, False
-    if (run_dir / "checkpoints").is_dir():
-        command = [sys.executable, "-m", "pixel_fans.train", "--resume", str(run_dir),
-                   "--total-steps", str(steps)]
-    run_dir.parent.mkdir(parents=True, exist_ok=True)
-    with open(run_dir.parent / f"{run_dir.name}.log", "a") as handle:
-        subprocess.run(command, stdout=handle, stderr=subprocess.STDOUT, check=True)
+def learning_run(run_dir: Path, argv: list[str], steps: int) -> tuple[float, bool]:
+    """`run.jobs.train_run` of `steps` policy steps into `run_dir` with the train flags `argv`
+    (output appended to RUN_DIR.log): its final return, and whether this call trained (False:
+    a finished run was read)."""
+    trained = train_run(run_dir, argv, steps, run_dir.parent / f"{run_dir.name}.log")
     value = final_return(run_dir)
-    if value is None:
-        raise RuntimeError(f"{run_dir} has no final/return: the run did not finish")
-    return value, True
+    assert value is not None  # train_run checked that it finished
+    return value, trained
 
 
 def lead_over(values: list[float], baseline: list[float]) -> tuple[float, float]:
@@ -137,8 +118,8 @@ def method_rows(measure: str, per_seed: dict[str, list[float]]) -> list[str]:
 def train(job: tuple[str, int], args: argparse.Namespace) -> tuple[float, bool]:
     method, seed = job
     run_dir = run_dir_of(job, args)
-    return train_run(run_dir, [
-        sys.executable, "-m", "pixel_fans.train", "--task", args.task, "--symbolic",
+    return learning_run(run_dir, [
+        "--task", args.task, "--symbolic",
         "--method", method, "--seed", str(seed), "--preset", args.preset,
         "--total-steps", str(args.steps), "--run-dir", str(run_dir), "--no-rerun",
         "--eval-episodes", str(args.eval_episodes), *args.extra], args.steps)

@@ -28,7 +28,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from pixel_fans.bench.learning import run_jobs, train_run
+from pixel_fans.bench.learning import learning_run, run_jobs
 
 IMPLEMENTATIONS = ("pixel_fans", "sb3")
 
@@ -70,8 +70,8 @@ def train(job: tuple[str, int], args: argparse.Namespace) -> tuple[float, bool]:
     name = f"{implementation}-{seed}"
     if implementation != "sb3":
         run_dir = out / name
-        return train_run(run_dir, [
-            sys.executable, "-m", "pixel_fans.train", "--task", f"gym:{args.env}",
+        return learning_run(run_dir, [
+            "--task", f"gym:{args.env}",
             "--method", "sac", "--seed", str(seed), "--preset", "cpu",
             "--total-steps", str(args.steps),
             "--init-episodes", str(args.random_steps // args.episode_length),

@@ -9,6 +9,9 @@ With a model, evaluation also says whether the inferred θ carries the true fact
 `eval/theta_corr/<factor>` is the largest |Pearson r| between any inferred θ dimension (θ^s and
 θ^r) and that true factor over the evaluation's steps (the latent θ is identified only up to an
 invertible map, so a sign or scale says nothing; a factor that did not vary is left out).
+`write_theta_trace` keeps that best-matching dimension per step, mapped affinely onto the
+factor's units, beside the truth: what `python -m pixel_fans.report` measures the adaptation
+latency on.
 """
 
 from __future__ import annotations
@@ -25,6 +28,9 @@ from pixel_fans.agent.perception import Percept, Perception, change_point
 from pixel_fans.envs.process import share_process
 from pixel_fans.envs.spec import EnvSpec
 from pixel_fans.run.progress import GoalDistances, mean_metrics
+
+THETA_TRACE = "theta_trace.csv"
+"""The run folder's file of the newest evaluation's θ per step (`write_theta_trace`)."""
 
 Policy = Callable[[Percept, np.ndarray], np.ndarray]
 """(percept, true θ) → action in [-1, 1]."""
@@ -58,6 +64,22 @@ class Evaluation:
     """Per episode."""
     successes: list[bool] | None
     """Per episode; None for tasks that report no success."""
+    theta_trace: ThetaTrace | None = None
+    """Every step's inferred and true θ (None without a model or without true factors)."""
+
+
+@dataclass(frozen=True)
+class ThetaTrace:
+    """θ over an evaluation's steps: rows are the steps at which the policy acted."""
+
+    episode: np.ndarray
+    """`(N,)` int: the evaluation episode (0, 1, ...)."""
+    global_step: np.ndarray
+    """`(N,)` int: the env's process step of the observation acted on."""
+    inferred: np.ndarray
+    """`(N, p + q)`: the inferred θ^s and θ^r means."""
+    truths: np.ndarray
+    """`(N, n)`: the true factors in the spec's order."""
 
 
 def evaluate(env: gym.Env, train_env: gym.Env | None, spec: EnvSpec, perception: Perception,
@@ -73,6 +95,7 @@ def evaluate(env: gym.Env, train_env: gym.Env | None, spec: EnvSpec, perception:
     perception.reset()
     returns, successes, frames = [], [], []
     inferred, truths, goal_distances = [], [], []
+    rows: list[tuple[int, int]] = []  # (episode, global step) of each θ row
     tracker = GoalDistances()
     assert isinstance(env.action_space, gym.spaces.Box)
     for episode in range(episodes):
@@ -84,6 +107,7 @@ def evaluate(env: gym.Env, train_env: gym.Env | None, spec: EnvSpec, perception:
             if percept.theta_s is not None and percept.theta_r is not None:
                 inferred.append(np.concatenate([percept.theta_s, percept.theta_r]))
                 truths.append(truth)
+                rows.append((episode, int(info.get("global_step", len(rows)))))
             action = policy(percept, truth)
             obs, reward, terminated, truncated, info = env.step(to_env_action(action,
                                                                               env.action_space))
@@ -111,9 +135,12 @@ def evaluate(env: gym.Env, train_env: gym.Env | None, spec: EnvSpec, perception:
     if "success" in info:
         metrics["eval/success"] = float(np.mean(successes))
     metrics.update(mean_metrics(goal_distances))
+    trace = None
     if inferred:
-        metrics.update(theta_correlations(spec, np.stack(inferred), np.stack(truths)))
-    return Evaluation(metrics, returns, successes if "success" in info else None)
+        trace = ThetaTrace(np.array([e for e, _ in rows]), np.array([g for _, g in rows]),
+                           np.stack(inferred), np.stack(truths))
+        metrics.update(theta_correlations(spec, trace.inferred, trace.truths))
+    return Evaluation(metrics, returns, successes if "success" in info else None, trace)
 
 
 def theta_correlations(spec: EnvSpec, inferred: np.ndarray, truths: np.ndarray
@@ -131,6 +158,33 @@ def theta_correlations(spec: EnvSpec, inferred: np.ndarray, truths: np.ndarray
         r = np.corrcoef(np.column_stack([truth, varying]), rowvar=False)[0, 1:]
         result[f"eval/theta_corr/{name}"] = float(np.max(np.abs(r)))
     return result
+
+
+def write_theta_trace(path: Path, spec: EnvSpec, trace: ThetaTrace) -> None:
+    """`path` as CSV, a row per step: `episode`, `global_step`, then per true factor that varied
+    `true/<factor>` and `fit/<factor>`, the inferred dimension with the largest |r| with it (as
+    `eval/theta_corr`) mapped onto its units by a least-squares affine fit over the trace.
+    Nothing is written where no factor varied."""
+    inferred = np.asarray(trace.inferred, np.float64)
+    varying = np.flatnonzero(np.ptp(inferred, axis=0) > 0)
+    columns: dict[str, np.ndarray] = {}
+    for index, name in enumerate(spec.theta_names):
+        truth = np.asarray(trace.truths[:, index], np.float64)
+        if np.ptp(truth) == 0 or varying.size == 0:
+            continue
+        r = np.atleast_2d(np.corrcoef(np.column_stack([truth, inferred[:, varying]]),
+                                      rowvar=False))[0, 1:]
+        best = inferred[:, varying[int(np.argmax(np.abs(r)))]]
+        slope, intercept = np.polyfit(best, truth, 1)
+        columns[f"true/{name}"] = truth
+        columns[f"fit/{name}"] = slope * best + intercept
+    if not columns:
+        return
+    lines = [",".join(["episode", "global_step", *columns])]
+    for row in range(len(trace.episode)):
+        values = [f"{columns[key][row]:.5g}" for key in columns]
+        lines.append(",".join([str(trace.episode[row]), str(trace.global_step[row]), *values]))
+    path.write_text("\n".join(lines) + "\n")
 
 
 def pearson(x: np.ndarray, y: np.ndarray) -> float:

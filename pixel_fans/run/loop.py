@@ -45,7 +45,14 @@ from pixel_fans.run.checkpoint import (
     save_checkpoint,
 )
 from pixel_fans.run.config import TrainConfig, agent_config, config_hash, save_config
-from pixel_fans.run.evaluation import EvaluationStopped, evaluate, theta_vector, to_env_action
+from pixel_fans.run.evaluation import (
+    THETA_TRACE,
+    EvaluationStopped,
+    evaluate,
+    theta_vector,
+    to_env_action,
+    write_theta_trace,
+)
 from pixel_fans.run.interrupts import EXIT_CODES, RunInterrupted, StopRequest, stop_on_signals
 from pixel_fans.run.lock import RunFolderBusy, RunFolderLock
 from pixel_fans.run.logger import RunLogger, SinkFactory, combined
@@ -402,15 +409,18 @@ class Trainer:
             video.parent.mkdir(exist_ok=True)
         progress = self._phase("evaluation", config.run.eval_episodes, "episodes")
         try:
-            metrics = evaluate(self.eval_env, self.env, self.spec, self.eval_perception,
-                               lambda percept, theta: self.agent.act(percept, theta, True),
-                               config.run.eval_episodes, video, progress.advance,
-                               (lambda: bool(stop)) if stop is not None else None).metrics
+            evaluation = evaluate(self.eval_env, self.env, self.spec, self.eval_perception,
+                                  lambda percept, theta: self.agent.act(percept, theta, True),
+                                  config.run.eval_episodes, video, progress.advance,
+                                  (lambda: bool(stop)) if stop is not None else None)
         except EvaluationStopped:
             self.next_eval = due
             return False
         finally:
             progress.close()
+        metrics = evaluation.metrics
+        if evaluation.theta_trace is not None:  # the newest evaluation's; the final one stays
+            write_theta_trace(self.run_dir / THETA_TRACE, self.spec, evaluation.theta_trace)
         self.last_eval, self.last_eval_step = metrics, self.policy_steps
         self._log(metrics)
         return True

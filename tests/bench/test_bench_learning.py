@@ -2,7 +2,6 @@
 
 import json
 import math
-import sys
 from pathlib import Path
 
 import pytest
@@ -10,22 +9,22 @@ import pytest
 from pixel_fans.bench.learning import (
     final_return,
     lead_over,
+    learning_run,
     mean_eval_return,
     method_rows,
-    train_run,
 )
 
 
 def test_a_run_is_started_read_and_trained_on(tmp_path: Path) -> None:
     run_dir = tmp_path / "cheetah-fans-0"
-    command = [sys.executable, "-m", "pixel_fans.train", "--task", "half_cheetah_wind_aep",
+    command = ["--task", "half_cheetah_wind_aep",
                "--symbolic", "--preset", "debug", "--total-steps", "100", "--eval-every", "50",
                "--run-dir", str(run_dir), "--no-rerun"]
-    first, trained = train_run(run_dir, command, 100)
+    first, trained = learning_run(run_dir, command, 100)
     assert trained and first == final_return(run_dir)
-    assert train_run(run_dir, command, 100) == (first, False)  # finished: read, not rerun
+    assert learning_run(run_dir, command, 100) == (first, False)  # finished: read, not rerun
 
-    longer, trained = train_run(run_dir, command, 150)  # resumed with --total-steps 150
+    longer, trained = learning_run(run_dir, command, 150)  # resumed with --total-steps 150
     assert trained
     rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
     finals = [row["step"] for row in rows if "final/return" in row]
@@ -34,7 +33,7 @@ def test_a_run_is_started_read_and_trained_on(tmp_path: Path) -> None:
     assert max(evals) == finals[1] and min(evals) < finals[0]  # both segments' evaluations
     assert mean_eval_return(run_dir) == pytest.approx(sum(evals.values()) / len(evals))
     with pytest.raises(RuntimeError, match="holds a run of 150 steps, more than the 100"):
-        train_run(run_dir, command, 100)
+        learning_run(run_dir, command, 100)
 
 
 def test_a_lead_over_sac_comes_with_the_standard_error_of_the_difference() -> None:

@@ -1,0 +1,65 @@
+"""One training run as a job of a larger experiment: started, resumed or only read.
+
+`bench.learning` and `python -m pixel_fans.sweep` run many `python -m pixel_fans.train`
+processes; each is a job over one run folder, and repeating the experiment must not redo what
+finished nor lose what was interrupted. `train_run` is that rule, in one place.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+from pixel_fans.run.config import TrainConfig
+from pixel_fans.run.results import final_row
+
+TRAIN = [sys.executable, "-m", "pixel_fans.train"]
+"""The command line of a training process."""
+
+
+def run_finished(run_dir: Path, steps: int) -> bool:
+    """Whether `run_dir` holds a run of `steps` policy steps that wrote its final row."""
+    saved, metrics = run_dir / "config.json", run_dir / "metrics.jsonl"
+    if not (saved.is_file() and metrics.is_file()):
+        return False
+    budget = TrainConfig.from_json(saved.read_text()).run.total_steps
+    return budget == steps and final_row(metrics.read_text()) is not None
+
+
+def _end_with_parent() -> None:
+    """In the child before exec (Linux): SIGTERM when the process that started it dies, so that
+    a training process whose job runner was killed writes its checkpoint and ends, instead of
+    training on unwatched."""
+    if sys.platform.startswith("linux"):
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+
+
+def train_run(run_dir: Path, argv: list[str], steps: int, log: Path) -> bool:
+    """Bring `run_dir` to a finished run of `steps` policy steps: nothing to do if it is one,
+    `--resume` (with `--total-steps steps`) if it holds a checkpoint, else a new run with the
+    train flags `argv` (which name `run_dir`). The process's output is appended to `log`.
+
+    Returns whether this call trained (False: the finished run was only read); raises
+    `RuntimeError` where the run holds more steps than asked or the process failed."""
+    saved = run_dir / "config.json"
+    budget = TrainConfig.from_json(saved.read_text()).run.total_steps if saved.is_file() else None
+    if budget is not None and budget > steps:
+        raise RuntimeError(f"{run_dir} holds a run of {budget} steps, more than the {steps} "
+                           "asked for; give another output folder")
+    if run_finished(run_dir, steps):
+        return False
+    command = [*TRAIN, *argv]
+    if (run_dir / "checkpoints").is_dir():
+        command = [*TRAIN, "--resume", str(run_dir), "--total-steps", str(steps)]
+    log.parent.mkdir(parents=True, exist_ok=True)
+    with open(log, "a") as handle:
+        code = subprocess.run(command, stdout=handle, stderr=subprocess.STDOUT,
+                              stdin=subprocess.DEVNULL, preexec_fn=_end_with_parent).returncode
+    if code != 0 or not run_finished(run_dir, steps):
+        raise RuntimeError(f"{run_dir.name}: the training process exited with {code} "
+                           f"(its output: {log})")
+    return True

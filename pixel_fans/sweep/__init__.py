@@ -1,0 +1,1 @@
+"""Sweeps: many training runs on Ray, their results kept small (`python -m pixel_fans.sweep`)."""
