@@ -1,4 +1,6 @@
-"""Writing a report folder from result folders: report.md, final_returns.csv, curves.png.
+"""Writing a report folder from result folders: report.md, summary.md (its final-return table
+alone, which `scripts/readme_results.py` copies into the README), final_returns.csv,
+curves.png.
 
 Everything is computed from the result files alone (`run.results`), in a fixed order and with
 a seeded bootstrap, so a rerun on the same results writes the same bytes.
@@ -31,7 +33,7 @@ from pixel_fans.report.stats import (
 )
 from pixel_fans.run.results import RunResult, load_results
 
-REPORT, CSV_FILE, CURVES = "report.md", "final_returns.csv", "curves.png"
+REPORT, SUMMARY, CSV_FILE, CURVES = "report.md", "summary.md", "final_returns.csv", "curves.png"
 SIGNIFICANCE = 0.05
 
 
@@ -138,7 +140,9 @@ def write_report(folders: Sequence[Path], out: Path, title: str, command: str) -
                          "folders that `python -m pixel_fans.sweep` wrote")
     rows = task_rows(results)
     methods = methods_of(rows)
+    table = final_table(rows, methods)
     out.mkdir(parents=True, exist_ok=True)
+    (out / SUMMARY).write_text("\n".join(table) + "\n")
     (out / CSV_FILE).write_text(runs_csv(results))
     plot_curves(rows, methods, out / CURVES)
     commits = sorted({commit[:10] for result in results for commit in result.commits})
@@ -154,7 +158,7 @@ def write_report(folders: Sequence[Path], out: Path, title: str, command: str) -
         "FANS-RL beats that method, paired by seed (• below 5%, as in Table A1). The paper's "
         "values (Table A1, 10 runs, its budgets) are on its own scale: this project's episode "
         "lengths and budgets differ (docs/returns.md).", "",
-        *final_table(rows, methods), "",
+        *table, "",
         "## Across tasks (rliable)", "",
         "Normalised scores pooled over the tasks that have SAC, the Oracle and the method "
         f"(interquartile mean), and the probability that a FANS-RL run beats a run of the "

@@ -11,6 +11,7 @@ import ctypes
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 from pixel_fans.run.config import TrainConfig
@@ -18,6 +19,8 @@ from pixel_fans.run.results import final_row
 
 TRAIN = [sys.executable, "-m", "pixel_fans.train"]
 """The command line of a training process."""
+STOP_TIMEOUT_S = 120.0
+"""How long an interrupted job waits for its training process to checkpoint and end."""
 
 
 def run_finished(run_dir: Path, steps: int) -> bool:
@@ -44,7 +47,9 @@ def train_run(run_dir: Path, argv: list[str], steps: int, log: Path) -> bool:
     train flags `argv` (which name `run_dir`). The process's output is appended to `log`.
 
     Returns whether this call trained (False: the finished run was only read); raises
-    `RuntimeError` where the run holds more steps than asked or the process failed."""
+    `RuntimeError` where the run holds more steps than asked or the process failed. On
+    `KeyboardInterrupt` (Ctrl-C, or a cancelled Ray task) the training process gets SIGTERM,
+    writes its checkpoint and ends before the interrupt goes on."""
     saved = run_dir / "config.json"
     budget = TrainConfig.from_json(saved.read_text()).run.total_steps if saved.is_file() else None
     if budget is not None and budget > steps:
@@ -57,8 +62,19 @@ def train_run(run_dir: Path, argv: list[str], steps: int, log: Path) -> bool:
         command = [*TRAIN, "--resume", str(run_dir), "--total-steps", str(steps)]
     log.parent.mkdir(parents=True, exist_ok=True)
     with open(log, "a") as handle:
-        code = subprocess.run(command, stdout=handle, stderr=subprocess.STDOUT,
-                              stdin=subprocess.DEVNULL, preexec_fn=_end_with_parent).returncode
+        process = subprocess.Popen(command, stdout=handle, stderr=subprocess.STDOUT,
+                                   stdin=subprocess.DEVNULL, preexec_fn=_end_with_parent)
+        try:
+            while process.poll() is None:  # polled: an interrupt is taken within 0.2 s
+                time.sleep(0.2)
+        except KeyboardInterrupt:
+            process.send_signal(signal.SIGTERM)  # it writes a checkpoint and exits 143
+            try:
+                process.wait(timeout=STOP_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                process.kill()
+            raise
+        code = process.returncode
     if code != 0 or not run_finished(run_dir, steps):
         raise RuntimeError(f"{run_dir.name}: the training process exited with {code} "
                            f"(its output: {log})")

@@ -89,7 +89,7 @@ class PlannedRun:
     name: str
     """`<task>-<method>-s<seed>[-<path>=<value>…]`."""
     argv: tuple[str, ...]
-    """Its train flags (they name its run folder)."""
+    """Its train flags, but for the run folder (`train_flags`)."""
     config: TrainConfig
     """What those flags parse to."""
     run_dir: Path
@@ -100,6 +100,11 @@ class PlannedRun:
     @property
     def steps(self) -> int:
         return self.config.run.total_steps
+
+    def train_flags(self, run_dir: Path) -> list[str]:
+        """Its train flags with `--run-dir run_dir` (the folder as the training process sees
+        it)."""
+        return [*self.argv, "--run-dir", str(run_dir)]
 
 
 def grid_path(key: str) -> str:
@@ -149,8 +154,9 @@ def plan(sweep: SweepConfig) -> list[PlannedRun]:
                     argv = ["--preset", sweep.preset, "--task", task, "--method", method,
                             "--seed", str(seed), "--no-rerun",
                             *(arg for path, value in point for arg in (flag(path), value)),
-                            *sweep.extra, "--run-dir", str(run_dir)]
-                    runs.append(PlannedRun(name, tuple(argv), _parsed(name, argv), run_dir,
+                            *sweep.extra]
+                    config = _parsed(name, [*argv, "--run-dir", str(run_dir)])
+                    runs.append(PlannedRun(name, tuple(argv), config, run_dir,
                                            Path(sweep.out) / name))
     return runs
 

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
-from pixel_fans.run.jobs import train_run
+from pixel_fans.run.jobs import STOP_TIMEOUT_S, train_run
 from pixel_fans.run.results import WALL_TIME, read_result_files, write_result_files
 from pixel_fans.sweep.plan import PlannedRun, SweepConfig, SweepError, is_done, plan
 
@@ -97,14 +97,18 @@ def run_sweep(sweep: SweepConfig, progress_every: float = 30.0,
     if not todo:
         return outcome
     ray = _start_ray(sweep)
+    pending: dict[Any, PlannedRun] = {}
+    # a local Ray's workers share this file system: absolute paths; a cluster's nodes resolve
+    # the relative ones against their own working directory
+    where = (lambda path: path.resolve()) if sweep.address is None else (lambda path: path)
     try:
         slots = _slots(ray, sweep)
         task = ray.remote(num_cpus=sweep.cpus_per_run, num_gpus=sweep.gpus_per_run,
                           max_retries=0)(execute_run)
-        pending: dict[Any, PlannedRun] = {
-            task.remote(str(run.run_dir), list(run.argv), run.steps,
-                        str(sweep.runs_dir / f"{run.name}.log"), sweep.cpus_per_run,
-                        sweep.gpus_per_run): run for run in todo}
+        for run in todo:
+            run_dir, log = where(run.run_dir), where(sweep.runs_dir / f"{run.name}.log")
+            pending[task.remote(str(run_dir), run.train_flags(run_dir), run.steps, str(log),
+                                sweep.cpus_per_run, sweep.gpus_per_run)] = run
         start, finished = time.monotonic(), 0
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1, timeout=progress_every)
@@ -125,8 +129,9 @@ def run_sweep(sweep: SweepConfig, progress_every: float = 30.0,
             say(f"{outcome.already + len(outcome.trained)} done, {running} running, "
                 f"{len(pending) - running} left{eta}")
     except KeyboardInterrupt:
-        for ref in pending:
-            ray.cancel(ref, force=True)  # each training process gets SIGTERM: it checkpoints
+        for ref in pending:  # each task's training process gets SIGTERM: it checkpoints
+            ray.cancel(ref, force=False)
+        ray.wait(list(pending), num_returns=len(pending), timeout=STOP_TIMEOUT_S)
         raise
     finally:
         ray.shutdown()

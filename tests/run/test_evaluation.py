@@ -44,3 +44,26 @@ def test_goal_distances_keep_each_episodes_final_and_smallest_value() -> None:
     distances.update({"peg_to_goal": 0.4})
     assert mean_metrics([first, distances.metrics("eval")]) == pytest.approx(
         {"eval/peg_to_goal_final": 0.3, "eval/peg_to_goal_min": 0.25})
+
+
+def test_a_run_keeps_its_last_evaluations_theta_mapped_onto_the_factor(tmp_path) -> None:
+    import csv
+    import json
+
+    from run_helpers import debug_config
+
+    from pixel_fans.train import run
+
+    run(debug_config(tmp_path, task="half_cheetah_wind_aep", pixels=False, eval_episodes=3))
+    rows = list(csv.DictReader((tmp_path / "run" / "theta_trace.csv").open()))
+    assert list(rows[0]) == ["episode", "global_step", "true/wind", "fit/wind"]
+    assert [row["episode"] for row in rows] == [str(e) for e in range(3) for _ in range(50)]
+    steps = [int(row["global_step"]) for row in rows]
+    assert steps == list(range(steps[0], steps[0] + 150))  # the process the agent was at
+    truth = np.array([float(row["true/wind"]) for row in rows])
+    fit = np.array([float(row["fit/wind"]) for row in rows])
+    final = json.loads((tmp_path / "run" / "metrics.jsonl").read_text().splitlines()[-1])
+    # an affine least-squares fit keeps the mean and has the dimension's |r| with the truth
+    assert fit.mean() == pytest.approx(truth.mean(), abs=1e-3)
+    assert np.corrcoef(fit, truth)[0, 1] == pytest.approx(final["final/theta_corr/wind"],
+                                                          abs=1e-3)
