@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-REPORTS = ("docs/results/table_a1_cpu",)
+REPORTS: tuple[str, ...] = ()
 """Report folders whose tables the README shows, in order."""
 START = "<!-- results: written by scripts/readme_results.py from the reports below -->"
 END = "<!-- end of results -->"

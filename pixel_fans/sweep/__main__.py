@@ -11,13 +11,14 @@ cluster at --address. A finished run leaves its results (config.json, metrics.js
 theta_trace.csv: kilobytes) in <out>/<run>/, to commit. Repeating the command starts nothing
 whose result is there and resumes an interrupted run from its checkpoint. `python -m
 pixel_fans.report <out>` reads the results. Exit status: 0 every run finished; 2 bad input; 3
-some runs failed (each is named with its log; rerun to retry them); 130 on Ctrl-C (the running
-runs checkpoint; rerun to resume).
+some runs failed (each is named with its log; rerun to retry them); 130 / 143 on Ctrl-C /
+SIGTERM (the running runs checkpoint; rerun to resume).
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from collections.abc import Sequence
 from typing import NoReturn
@@ -25,7 +26,7 @@ from typing import NoReturn
 from pixel_fans.sweep.plan import METHODS, SweepConfig, SweepError
 
 PROG = "python -m pixel_fans.sweep"
-USAGE_ERROR, RUNS_FAILED, INTERRUPTED = 2, 3, 130
+USAGE_ERROR, RUNS_FAILED = 2, 3
 
 
 class _Parser(argparse.ArgumentParser):
@@ -77,17 +78,20 @@ def parse_sweep(argv: Sequence[str]) -> SweepConfig:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from pixel_fans.sweep.schedule import run_sweep
+    from pixel_fans.sweep.schedule import SweepInterrupted, run_sweep
 
     try:
         outcome = run_sweep(parse_sweep(sys.argv[1:] if argv is None else argv))
     except SweepError as error:
         print(f"pixel_fans.sweep: error: {error}", file=sys.stderr, flush=True)
         return USAGE_ERROR
-    except KeyboardInterrupt:
-        print("pixel_fans.sweep: interrupted; the running runs wrote checkpoints: rerun the "
+    except SweepInterrupted as interrupt:
+        print(f"pixel_fans.sweep: {interrupt}: the running runs wrote checkpoints; rerun the "
               "same command to resume them", file=sys.stderr, flush=True)
-        return INTERRUPTED
+        return 128 + interrupt.signum
+    except KeyboardInterrupt:  # before any run started
+        print("pixel_fans.sweep: interrupted before any run started", file=sys.stderr)
+        return 128 + signal.SIGINT
     if outcome.failed:
         print(f"pixel_fans.sweep: {len(outcome.failed)} of {outcome.planned} runs failed "
               f"({', '.join(sorted(outcome.failed))}); rerun the same command to retry them",

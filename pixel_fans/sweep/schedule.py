@@ -14,6 +14,7 @@ import logging
 import math
 import os
 import platform
+import signal
 import sys
 import time
 from dataclasses import dataclass
@@ -23,6 +24,14 @@ from typing import IO, Any
 from pixel_fans.run.jobs import STOP_TIMEOUT_S, train_run
 from pixel_fans.run.results import WALL_TIME, read_result_files, write_result_files
 from pixel_fans.sweep.plan import PlannedRun, SweepConfig, SweepError, is_done, plan
+
+
+class SweepInterrupted(Exception):
+    """Ctrl-C or SIGTERM stopped the sweep; the running runs stopped with checkpoints."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
 
 
 def execute_run(run_dir: str, argv: list[str], steps: int, log: str, cpus: float,
@@ -97,6 +106,13 @@ def run_sweep(sweep: SweepConfig, progress_every: float = 30.0,
     if not todo:
         return outcome
     ray = _start_ray(sweep)
+    received: list[int] = [signal.SIGINT]
+
+    def stop(signum: int, frame: object) -> None:
+        received[0] = signum
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, stop)  # SIGTERM as Ctrl-C (Ray's would abort)
     pending: dict[Any, PlannedRun] = {}
     # a local Ray's workers share this file system: absolute paths; a cluster's nodes resolve
     # the relative ones against their own working directory
@@ -132,7 +148,8 @@ def run_sweep(sweep: SweepConfig, progress_every: float = 30.0,
         for ref in pending:  # each task's training process gets SIGTERM: it checkpoints
             ray.cancel(ref, force=False)
         ray.wait(list(pending), num_returns=len(pending), timeout=STOP_TIMEOUT_S)
-        raise
+        raise SweepInterrupted(received[0]) from None
     finally:
+        signal.signal(signal.SIGTERM, previous)
         ray.shutdown()
     return outcome

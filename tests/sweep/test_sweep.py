@@ -95,3 +95,23 @@ def test_a_sweep_resumes_what_was_killed_skips_what_finished_and_reports(tmp_pat
     assert "| half_cheetah_wind_aep | wind | across-episode |" in text
     assert len((report / "final_returns.csv").read_text().splitlines()) == 5
     assert (report / "curves.png").stat().st_size > 10_000
+
+
+def test_sigterm_to_a_sweep_stops_its_runs_with_checkpoints(tmp_path: Path) -> None:
+    out, runs = tmp_path / "results", tmp_path / "runs"
+    command = [sys.executable, "-m", "pixel_fans.sweep", "--tasks", TASKS[0], "--methods", "sac",
+               "--seeds", "1", "--preset", "debug", "--out", str(out), "--runs", str(runs),
+               "--", "--symbolic", "--total-steps", "5000"]
+    run_dir = runs / f"{TASKS[0]}-sac-s0"
+    with subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                          text=True) as sweep:
+        deadline = time.monotonic() + TIMEOUT_S
+        while not (run_dir / ".lock").is_file() or not (run_dir / "checkpoints").is_dir():
+            assert time.monotonic() < deadline and sweep.poll() is None
+            time.sleep(0.05)
+        sweep.send_signal(signal.SIGTERM)
+        _, stderr = sweep.communicate(timeout=TIMEOUT_S)
+    assert sweep.returncode == 143
+    assert "SIGTERM: the running runs wrote checkpoints; rerun the same command" in stderr
+    assert "SIGTERM: checkpoint written at step" in (runs / f"{run_dir.name}.log").read_text()
+    assert not out.exists()
