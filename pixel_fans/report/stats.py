@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pixel_fans.run.results import RunResult
+from pixel_fans.run.results import RunResult, task_slug
 
 FANS, SAC, ORACLE = "fans", "sac", "oracle"
 BOOTSTRAP_REPS = 10_000
@@ -26,7 +26,7 @@ BOOTSTRAP_REPS = 10_000
 
 def method_label(result: RunResult) -> str:
     """`fans`, or `fans model.k_kl=0.05` for a sweep's grid point (from the run's name)."""
-    head = f"{result.task.replace(':', '_').replace('/', '_')}-"
+    head = f"{task_slug(result.task)}-"
     grid = result.name.removeprefix(head).split(f"-s{result.seed}", 1)
     suffix = grid[1].lstrip("-").replace("-", " ") if len(grid) == 2 else ""
     return f"{result.method} {suffix}".strip()

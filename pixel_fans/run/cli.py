@@ -66,7 +66,7 @@ def _option(path: str) -> str:
     return "--" + path.replace("_", "-")
 
 
-def _negated(path: str) -> str:
+def negated_flag(path: str) -> str:
     """`--model.no-learn-masks` for `model.learn_masks`, `--no-pixels` for `pixels`."""
     head, _, name = path.rpartition(".")
     return _option(f"{head}.no_{name}" if head else f"no_{name}")
@@ -112,7 +112,8 @@ def build_parser(defaults: TrainConfig) -> argparse.ArgumentParser:
         names = [_option(path)] + ([_option(aliases[path])] if path in aliases else [])
         kind = typing.get_args(annotation)[0] if is_optional(annotation) else annotation
         if kind is bool:
-            negatives = [_negated(path)] + ([_negated(aliases[path])] if path in aliases else [])
+            negatives = [negated_flag(path)] + (
+                [negated_flag(aliases[path])] if path in aliases else [])
             group.add_argument(*names, dest=path, action="store_const", const=True,
                                help=f"{help_text} [off: {', '.join(negatives)}]")
             group.add_argument(*negatives, dest=path, action="store_const", const=False,

@@ -26,6 +26,17 @@ RESULT_FILES = ("config.json", "metrics.jsonl", "provenance.jsonl", WALL_TIME, "
 """What a result folder keeps of a run folder (each where the run has it)."""
 
 
+def run_name(task: str, method: str, seed: int, point: tuple[tuple[str, str], ...] = ()) -> str:
+    """A sweep's name of a run: `<task>-<method>-s<seed>`, then `-<path>=<value>` per grid key
+    (`:` and `/` of a `gym:` id become `_`)."""
+    return "-".join([task_slug(task), method, f"s{seed}",
+                     *(f"{path}={value}" for path, value in point)])
+
+
+def task_slug(task: str) -> str:
+    return task.replace(":", "_").replace("/", "_")
+
+
 def final_row(metrics_text: str) -> dict[str, Any] | None:
     """The run's final row (`final/…` metrics), the last line of its metrics.jsonl; None while
     the run has not finished (also while a finished run is trained on: rows follow it)."""

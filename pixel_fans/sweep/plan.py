@@ -15,9 +15,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from pixel_fans.run.cli import parse_config
+from pixel_fans.run.cli import negated_flag, parse_config
 from pixel_fans.run.config import FLAT_NAMES, TrainConfig, flag, leaf_fields
-from pixel_fans.run.results import load_result
+from pixel_fans.run.results import load_result, run_name
 from pixel_fans.run.setup import UsageError, check_values, resolve_pixels
 
 METHODS = ("fans", "sac", "oracle")
@@ -117,6 +117,16 @@ def grid_path(key: str) -> str:
     return path
 
 
+def grid_flags(path: str, value: str) -> list[str]:
+    """The train flags that set `path` to `value`: `--model.no-learn-masks` for a false
+    boolean, `--model.k-kl 0.05` otherwise."""
+    if leaf_fields()[path][2] is not bool:
+        return [flag(path), value]
+    if value.lower() not in ("true", "false"):
+        raise SweepError(f"--grid {path}={value}: a switch takes true or false")
+    return [flag(path) if value.lower() == "true" else negated_flag(path)]
+
+
 def grid_points(grid: tuple[tuple[str, tuple[str, ...]], ...]) -> list[tuple[tuple[str, str], ...]]:
     """Every combination of the grid's values, in the order given: ((path, value), …) each."""
     points: list[tuple[tuple[str, str], ...]] = [()]
@@ -148,12 +158,11 @@ def plan(sweep: SweepConfig) -> list[PlannedRun]:
         for point in grid_points(sweep.grid):
             for method in sweep.methods:
                 for seed in range(sweep.seeds):
-                    name = "-".join([task.replace(":", "_").replace("/", "_"), method,
-                                     f"s{seed}", *(f"{path}={value}" for path, value in point)])
+                    name = run_name(task, method, seed, point)
                     run_dir = sweep.runs_dir / name
                     argv = ["--preset", sweep.preset, "--task", task, "--method", method,
                             "--seed", str(seed), "--no-rerun",
-                            *(arg for path, value in point for arg in (flag(path), value)),
+                            *(arg for path, value in point for arg in grid_flags(path, value)),
                             *sweep.extra]
                     config = _parsed(name, [*argv, "--run-dir", str(run_dir)])
                     runs.append(PlannedRun(name, tuple(argv), config, run_dir,

@@ -83,12 +83,20 @@ def test_a_grid_point_is_a_run_named_by_its_values(tmp_path: Path) -> None:
     assert runs[1].config.run.seed == 1 and runs[0].config.env.pixels is False
     assert runs[0].run_dir == Path("runs/sweeps/out") / runs[0].name
 
+    switched = plan(parse_sweep(["--tasks", "synthetic_fnmdp", "--methods", "fans", "--seeds", "1",
+                                 "--preset", "debug", "--out", str(tmp_path / "out"),
+                                 "--grid", "model.learn-masks=true,false"]))
+    assert [run.config.model.learn_masks for run in switched] == [True, False]
+    assert "--model.no-learn-masks" in switched[1].argv
+
 
 @pytest.mark.parametrize(("argv", "message"), [
     (["--tasks", "half_cheetah_wnd_aep"], "unknown task 'half_cheetah_wnd_aep'; did you mean"),
     (["--tasks", "synthetic_fnmdp", "--methods", "fans,ppo"], "--methods fans,ppo: use some"),
     (["--tasks", "synthetic_fnmdp", "--grid", "model.k-kll=1"], "--grid model.k-kll: not a"),
     (["--tasks", "synthetic_fnmdp", "--grid", "model.k-kl"], "give KEY=V1,V2"),
+    (["--tasks", "synthetic_fnmdp", "--grid", "no-masks=1"], "--grid no-masks: not a train setting"),
+    (["--tasks", "synthetic_fnmdp", "--grid", "model.learn-masks=no"], "takes true or false"),
     (["--tasks", "synthetic_fnmdp", "--", "--total-steps", "many"], "invalid int value"),
     (["--tasks", "synthetic_fnmdp", "--gpus-per-run", "-1"], "--gpus-per-run >= 0"),
 ])
