@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pixel_fans.report.paper import TABLE_A1
 from pixel_fans.run.results import RunResult, task_slug
 
 FANS, SAC, ORACLE = "fans", "sac", "oracle"
@@ -68,7 +69,8 @@ class TaskRow:
 
 
 def task_rows(results: list[RunResult]) -> list[TaskRow]:
-    """The results grouped by task and observation, in task order (pixels after symbolic)."""
+    """The results grouped by task and observation: Table A1's rows in its order, then the
+    other tasks by name; symbolic before pixels."""
     rows: dict[tuple[str, bool], TaskRow] = {}
     for result in results:
         row = rows.setdefault((result.task, result.pixels), TaskRow(result.task, result.pixels))
@@ -79,7 +81,9 @@ def task_rows(results: list[RunResult]) -> list[TaskRow]:
             row.traces[label][result.seed] = result.theta_trace
         row.steps.add(result.total_steps)
         row.cpu_hours += result.cpu_hours
-    return [rows[key] for key in sorted(rows)]
+    order = {task: index for index, task in enumerate(TABLE_A1)}
+    return [rows[key] for key in sorted(rows, key=lambda key: (order.get(key[0], len(order)),
+                                                                *key))]
 
 
 def methods_of(rows: list[TaskRow]) -> list[str]:

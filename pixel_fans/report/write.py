@@ -26,6 +26,7 @@ from pixel_fans.report.stats import (
     Aggregate,
     TaskRow,
     iqm,
+    method_label,
     methods_of,
     probability_of_improvement,
     task_rows,
@@ -92,6 +93,11 @@ def aggregate_lines(rows: list[TaskRow], methods: list[str]) -> list[str]:
     return lines
 
 
+def _median_cell(values: list[float]) -> str:
+    kept = [value for value in values if not math.isnan(value)]
+    return _number(statistics.median(kept)) if kept else "–"
+
+
 def latency_lines(rows: list[TaskRow]) -> list[str]:
     """FANS-RL's adaptation latency per task and factor, pooled over seeds (changes and reached
     summed, the median over seeds of each run's median)."""
@@ -102,22 +108,18 @@ def latency_lines(rows: list[TaskRow]) -> list[str]:
         for seed in sorted(row.traces.get(FANS, {})):
             for latency in trace_latencies(row.traces[FANS][seed]):
                 by_factor.setdefault(latency.factor, []).append(latency)
-        for factor, found in sorted(by_factor.items()):
-            def median(values: list[float]) -> str:
-                kept = [value for value in values if not math.isnan(value)]
-                return _number(statistics.median(kept)) if kept else "–"
-            episodes = [l.episodes for l in found if l.episodes is not None]  # noqa: E741
+        for factor, runs in sorted(by_factor.items()):
+            episodes = [run.episodes for run in runs if run.episodes is not None]
             lines.append(
-                f"| {row.label} | {factor} | {found[0].kind.replace('_', '-')} | "
-                f"{sum(l.changes for l in found)} | {sum(l.reached for l in found)} | "  # noqa: E741
-                f"{median([l.steps for l in found])} | "  # noqa: E741
-                f"{median(episodes) if episodes else '–'} |")
+                f"| {row.label} | {factor} | {runs[0].kind.replace('_', '-')} | "
+                f"{sum(run.changes for run in runs)} | {sum(run.reached for run in runs)} | "
+                f"{_median_cell([run.steps for run in runs])} | "
+                f"{_median_cell(episodes) if episodes else '–'} |")
     return lines
 
 
 def runs_csv(results: list[RunResult]) -> str:
-    from pixel_fans.report.stats import method_label
-
+    """A row per run: what it was and what it scored."""
     handle = io.StringIO()
     writer = csv.writer(handle, lineterminator="\n")
     writer.writerow(["run", "task", "observation", "method", "seed", "steps", "final_return",
