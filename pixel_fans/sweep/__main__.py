@@ -23,6 +23,7 @@ import sys
 from collections.abc import Sequence
 from typing import NoReturn
 
+from pixel_fans.run.config import PRESETS
 from pixel_fans.sweep.plan import METHODS, SweepConfig, SweepError
 
 PROG = "python -m pixel_fans.sweep"
@@ -53,13 +54,15 @@ def parse_sweep(argv: Sequence[str]) -> SweepConfig:
         cut = argv.index("--")
         argv, extra = argv[:cut], argv[cut + 1:]
     fields = {f.name: f for f in SweepConfig.__dataclass_fields__.values()}
-    parser = _Parser(prog=PROG, description=(__doc__ or "").split("\n\n")[0])
+    parser = _Parser(prog=PROG, description=(__doc__ or "").split("\n\n")[0],
+                     epilog="Train flags after `--` go to every run (python -m pixel_fans.train "
+                            "--help lists them). See docs/sweeps.md.")
     parser.add_argument("--tasks", type=_names, required=True, help="comma-separated tasks")
     parser.add_argument("--methods", type=_names, default=METHODS,
                         help=f"comma-separated, of {','.join(METHODS)} (default all)")
     parser.add_argument("--seeds", type=int, default=fields["seeds"].default,
                         help="seeds per task, method and grid point (default %(default)s)")
-    parser.add_argument("--preset", default=fields["preset"].default,
+    parser.add_argument("--preset", default=fields["preset"].default, choices=list(PRESETS),
                         help="preset of every run (default %(default)s)")
     parser.add_argument("--out", required=True, help="result folder, e.g. results/table_a1")
     parser.add_argument("--runs", help="run folders (default runs/sweeps/<name of out>)")
