@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-REPORTS: tuple[str, ...] = ()
+REPORTS: tuple[str, ...] = ("docs/results/table_a1_cpu",)
 """Report folders whose tables the README shows, in order."""
 START = "<!-- results: written by scripts/readme_results.py from the reports below -->"
 END = "<!-- end of results -->"

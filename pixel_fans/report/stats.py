@@ -62,10 +62,18 @@ class TaskRow:
         values = list(self.returns.get(method, {}).values())
         return statistics.stdev(values) if len(values) > 1 else math.nan
 
+    @property
+    def oracle_leads(self) -> bool:
+        """Whether the Oracle's mean beats SAC's: only then does the normalised score have a
+        scale (an Oracle level with SAC would divide by about nothing)."""
+        return self.mean(ORACLE) > self.mean(SAC)
+
     def normalised(self, method: str) -> float:
-        """(method − SAC) / (Oracle − SAC) of the means (nan without both or a zero span)."""
-        span = self.mean(ORACLE) - self.mean(SAC)
-        return (self.mean(method) - self.mean(SAC)) / span if span else math.nan
+        """(method − SAC) / (Oracle − SAC) of the means; nan without both or where the Oracle
+        does not lead SAC."""
+        if not self.oracle_leads:
+            return math.nan
+        return (self.mean(method) - self.mean(SAC)) / (self.mean(ORACLE) - self.mean(SAC))
 
 
 def task_rows(results: list[RunResult]) -> list[TaskRow]:
@@ -117,10 +125,11 @@ class Aggregate:
 
 def normalised_scores(rows: list[TaskRow], method: str) -> np.ndarray | None:
     """`(runs, tasks)` of each run's final return normalised by its task's SAC and Oracle
-    means, over the tasks that have SAC, the Oracle and `method`; as many runs per task as the
-    task with the fewest (rliable needs a full matrix); None where no task has all three."""
+    means, over the tasks that have SAC, the Oracle and `method` and where the Oracle leads
+    SAC; as many runs per task as the task with the fewest (rliable needs a full matrix); None
+    where no task qualifies."""
     usable = [row for row in rows if {SAC, ORACLE, method} <= set(row.returns)
-              and row.mean(ORACLE) != row.mean(SAC)]
+              and row.oracle_leads]
     if not usable:
         return None
     runs = min(len(row.returns[method]) for row in usable)

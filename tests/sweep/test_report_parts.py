@@ -67,6 +67,8 @@ def test_wilcoxon_and_the_normalised_score() -> None:
     assert row.normalised("fans") == pytest.approx((-48 + 102) / (-20 + 102))
     row.returns["sac"] = {0: -100.0}
     assert math.isnan(wilcoxon_greater(row, "fans", "sac"))  # one pair decides nothing
+    row.returns["oracle"] = {seed: -101.0 for seed in range(5)}  # no better than SAC
+    assert math.isnan(row.normalised("fans"))  # the score has no scale
 
 
 def test_a_grid_point_is_a_run_named_by_its_values(tmp_path: Path) -> None:
