@@ -97,7 +97,7 @@ def test_a_grid_point_is_a_run_named_by_its_values(tmp_path: Path) -> None:
     (["--tasks", "synthetic_fnmdp", "--methods", "fans,ppo"], "--methods fans,ppo: use some"),
     (["--tasks", "synthetic_fnmdp", "--grid", "model.k-kll=1"], "--grid model.k-kll: not a"),
     (["--tasks", "synthetic_fnmdp", "--grid", "model.k-kl"], "give KEY=V1,V2"),
-    (["--tasks", "synthetic_fnmdp", "--grid", "no-masks=1"], "--grid no-masks: not a train setting"),
+    (["--tasks", "synthetic_fnmdp", "--grid", "no-masks=1"], "--grid no-masks: not a train"),
     (["--tasks", "synthetic_fnmdp", "--grid", "model.learn-masks=no"], "takes true or false"),
     (["--tasks", "synthetic_fnmdp", "--", "--total-steps", "many"], "invalid int value"),
     (["--tasks", "synthetic_fnmdp", "--gpus-per-run", "-1"], "--gpus-per-run >= 0"),
