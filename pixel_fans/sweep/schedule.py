@@ -37,13 +37,17 @@ class SweepInterrupted(Exception):
 def execute_run(run_dir: str, argv: list[str], steps: int, log: str, cpus: float,
                 gpus: float) -> dict[str, str]:
     """A Ray task's body: the run brought to `steps` policy steps, its training time appended
-    to RUN_DIR/wall_time.jsonl (with the CPUs and GPUs it held); its result files."""
-    folder, start = Path(run_dir), time.monotonic()
-    if train_run(folder, argv, steps, Path(log)):
-        record = {"seconds": round(time.monotonic() - start, 1), "cpus": cpus, "gpus": gpus,
-                  "host": platform.node()}
-        with open(folder / WALL_TIME, "a") as handle:
-            handle.write(json.dumps(record, sort_keys=True) + "\n")
+    to RUN_DIR/wall_time.jsonl (with the CPUs and GPUs it held; a failed or interrupted
+    process's too, as it was spent); its result files."""
+    folder, start, trained = Path(run_dir), time.monotonic(), True
+    try:
+        trained = train_run(folder, argv, steps, Path(log))
+    finally:
+        if trained and folder.is_dir():
+            record = {"seconds": round(time.monotonic() - start, 1), "cpus": cpus,
+                      "gpus": gpus, "host": platform.node()}
+            with open(folder / WALL_TIME, "a") as handle:
+                handle.write(json.dumps(record, sort_keys=True) + "\n")
     return read_result_files(folder)
 
 

@@ -62,6 +62,7 @@ def test_a_sweep_resumes_what_was_killed_skips_what_finished_and_reports(tmp_pat
     assert second.returncode == 0, second.stderr
     assert "4 runs, 3 already in" in second.stdout and "1 to train" in second.stdout
     assert [start["resumed"] for start in starts(runs / KILLED)] == [False, True]
+    assert len((runs / KILLED / "wall_time.jsonl").read_text().splitlines()) == 2  # both timed
     for name in finished:  # the finished runs were not started again
         assert len(starts(runs / name)) == 1
 
