@@ -16,17 +16,16 @@ from pathlib import Path
 from typing import Any
 
 from pixel_fans.run.cli import negated_flag, parse_config
-from pixel_fans.run.config import FLAT_NAMES, TrainConfig, flag, leaf_fields
+from pixel_fans.run.config import FLAT_NAMES, NOT_HASHED, TrainConfig, flag, leaf_fields
 from pixel_fans.run.results import load_result, run_name
 from pixel_fans.run.setup import UsageError, check_values, resolve_pixels
 
 METHODS = ("fans", "sac", "oracle")
 
-NOT_COMPARED = ("run.run_dir", "run.resume", "run.device", "run.threads", "run.rerun",
-                "run.rerun_save", "run.rerun_spawn", "run.rerun_connect", "run.tensorboard",
-                "run.save_video")
-"""Config paths that say where and how a run ran, not what it learned: a result whose config
-differs only in these is the planned run."""
+NOT_COMPARED = (*NOT_HASHED, "run.rerun", "run.rerun_save", "run.tensorboard", "run.save_video")
+"""Config paths that say where and how a run ran and what it wrote, not what it learned (the run
+identity's `NOT_HASHED` and the outputs): a result whose config differs only in these is the
+planned run (`is_done` compares the budget apart)."""
 
 
 class SweepError(ValueError):
@@ -191,7 +190,7 @@ def is_done(run: PlannedRun) -> bool:
     planned = compared_values(json.loads(run.config.to_json()))
     saved = compared_values(result.config)
     differ = sorted(path for path in planned.keys() | saved.keys()
-                    if path != "run.total_steps" and planned.get(path) != saved.get(path))
+                    if planned.get(path) != saved.get(path))
     if differ:
         raise SweepError(f"{run.result_dir} holds a run of another config (it differs in "
                          f"{', '.join(differ[:4])}): give another --out, or remove that folder")
