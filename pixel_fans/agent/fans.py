@@ -272,7 +272,10 @@ class Agent:
         assert self.model is not None
         length = min(sequence_length, len(replay))
         burn_in = min(burn_in, len(replay) - length)
-        sample = replay.sample_sequences(batch_size, length, rng, burn_in)
+        config = self.model.config
+        mates = 0 if self.spec.pixels else config.segment_mates
+        sample = replay.sample_sequences(batch_size, length, rng, burn_in, mates,
+                                         config.mate_radius)
         return (to_model_batch(sample, self.device), chain_carry(self.model, sample, self.device),
                 burn_in)
 

@@ -325,7 +325,8 @@ class ReplayBuffer:
         return batch
 
     def sample_sequences(
-        self, batch_size: int, length: int, rng: np.random.Generator, burn_in: int = 0
+        self, batch_size: int, length: int, rng: np.random.Generator, burn_in: int = 0,
+        mates: int = 0, mate_radius: int = 0,
     ) -> dict[str, np.ndarray]:
         """`batch_size` windows of `burn_in + length` consecutive slots, never across the write
         head.
@@ -338,6 +339,9 @@ class ReplayBuffer:
         Where θ^s and θ^r are stored, also the θ chain that acting carried into each window's
         slot `burn_in` (`_theta_chain` of the slot before it), so that a model trained on the
         window from there starts from the θ_{m-1} it acted with.
+        mates: also that many slots drawn uniformly from the change segment of each window's last
+        slot, before, inside or after the window, or within `mate_radius` steps of a one-slot
+        segment (`_segment_mates`).
         """
         if length < 1 or burn_in < 0:
             raise ValueError(f"length must be >= 1 and burn_in >= 0, got {length}, {burn_in}")
@@ -357,7 +361,41 @@ class ReplayBuffer:
             batch[key] = arrays[key][physical]
         if "theta_s" in arrays and "theta_r" in arrays:
             batch.update(self._theta_chain(logical[:, burn_in] - 1))
+        if mates:
+            batch.update(self._segment_mates(logical[:, -1], mates, mate_radius, rng))
         return batch
+
+    def _segment_mates(self, slots: np.ndarray, count: int, radius: int,
+                       rng: np.random.Generator) -> dict[str, np.ndarray]:
+        """`count` slots drawn uniformly from the change segment of each of `slots` `(B,)`
+        (logical) or, where that segment is the one slot (continuous change), from the slots
+        within `radius` steps of it in its episode, with the slot before each.
+
+        Returns mate_obs / mate_prev_obs `(B, K, d)`, mate_action / mate_prev_action
+        `(B, K, m)`, mate_reward `(B, K)`, mate_has_prev (the slot before is the same episode's)
+        and mate_acted (the slot's action and reward are not padding) `(B, K)` bool, and
+        mate_index `(B, K)` (as `index`). Symbolic observations only."""
+        if self.pixels:
+            raise ValueError("segment mates are drawn for symbolic observations only")
+        first, last = self._segment_starts()[slots], self.segment_ends()[slots]
+        mate = first[:, None] + (rng.random((slots.size, count))
+                                 * (last - first + 1)[:, None]).astype(np.int64)
+        arrays = self._arrays
+        if radius:  # one-slot segments (continuous change): the neighbours of the same episode
+            near = slots[:, None] + rng.integers(-radius, radius + 1, (slots.size, count))
+            inside = (near >= 0) & (near < self._size)
+            step = arrays["step"][self._physical(np.clip(near, 0, self._size - 1))]
+            same = inside & (step - arrays["step"][self._physical(slots)][:, None]
+                             == near - slots[:, None])
+            mate = np.where((first == last)[:, None], np.where(same, near, slots[:, None]), mate)
+        now, before = self._physical(mate), self._physical(np.maximum(mate - 1, 0))
+        return {
+            "mate_obs": arrays["obs"][now], "mate_action": arrays["action"][now],
+            "mate_reward": arrays["reward"][now], "mate_acted": ~arrays["is_last"][now],
+            "mate_prev_obs": arrays["obs"][before], "mate_prev_action": arrays["action"][before],
+            "mate_has_prev": (mate > 0) & (arrays["step"][now] > 0),
+            "mate_index": self._written - self._size + mate,
+        }
 
     def stored(self, key: str) -> np.ndarray:
         """`(len(self), ...)` the array `key` (e.g. theta_s, theta_true) of every kept slot,

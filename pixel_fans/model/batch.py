@@ -10,6 +10,14 @@ A batch is a dict of tensors over B sequences of T steps. Row t holds what happe
     is_last      (B, T) bool, optional                         o_t ends an episode: a_t, r_t are
                                                                padding (absent: no padding)
 
+Optionally, K segment mates per sequence (`FNVAEConfig.segment_mates`, symbolic only): steps of
+the change segment of the sequence's last step, each with the step before it:
+
+    mate_obs, mate_prev_obs        (B, K, d) float   o_j and o_{j-1}
+    mate_action, mate_prev_action  (B, K, m) float   a_j and a_{j-1}
+    mate_reward                    (B, K) float      r_j
+    mate_has_prev, mate_acted      (B, K) bool       o_{j-1} is the same episode's; a_j, r_j real
+
 `change_point` is True at every step for continuous change, at episode starts for across-episode
 change and every `change_interval` steps (and at episode starts) for within-episode change, as the
 env's `FactorSchedule.changes_at` says. Transitions s_{t-1} → s_t are scored only where

@@ -52,6 +52,16 @@ class FNVAEConfig:
     theta_posterior: ThetaPosterior = "segment"
     """`segment`: one θ per change segment, the filtered posterior at its last step (Alg. A2);
     `step`: every step decodes with its own filtered θ."""
+    segment_mates: int = 0
+    """Steps drawn from anywhere in each training window's last change segment (before, inside
+    or after the window) whose rewards and transitions are also decoded with that segment's θ:
+    a θ that must explain its whole segment cannot be a summary of the window's own rewards.
+    Symbolic only (a pixel state is inferred from its history, so a lone step has none; pixel
+    models train without mates); 0 (the paper) decodes the window alone."""
+    mate_radius: int = 5
+    """Where a segment is one step (continuous change), its mates are the steps within this
+    many of it in the same episode, over which θ is taken to move little (as the smoothness
+    term assumes)."""
     learn_masks: bool = True
     """Learn the causal masks; False fixes every mask to 1 (the 'w/o C' ablation of C.5)."""
     mask_init_logit: float = 3.0

@@ -4,7 +4,7 @@ Terms are negative log-likelihoods and KLs to *minimise* (the appendix writes L_
 with log-likelihoods and subtracted KL, sparsity and smoothness; Alg. A1 then descends its
 gradient, so the signs are flipped here once, consistently):
 
-    total = k1 (rec_obs | rec_dyn  + rec_rw) + k2 (pred_obs | pred_dyn + pred_rw)
+    total = k1 (rec_obs | rec_dyn  + rec_rw [+ mates]) + k2 (pred_obs | pred_dyn + pred_rw)
           + k3 (kl_theta_s + kl_theta_r [+ kl_s]) + k4 sparse + k5 smooth
 
 Pixel mode (Eq. A9–A13): `rec_obs` −log p_α1(o_t | s_t; c^{s→o}), `pred_obs` −log p_α2(o_{t+1} |
@@ -22,6 +22,10 @@ over the steps they apply to (the reward terms skip an episode's final row, whos
 reward are padding: `batch.valid_actions`); θ KLs sum over dimensions and over the steps that pay
 them, divided by B·T (a per-step rate, so a segment pays once); `smooth` averages over the
 B·(T-1) step pairs; `sparse` is the plain weighted L1 over mask probabilities, once per update.
+
+Segment mates (`FNVAEConfig.segment_mates`, not in the appendix): `rec_dyn_mates` and
+`rec_rw_mates` score the transitions and rewards of K steps of the last change segment of each
+sequence under that segment's held θ^s, θ^r, weighted as the rec terms.
 """
 
 from __future__ import annotations
@@ -111,6 +115,9 @@ def compute_terms(
     nll = gaussian_nll(reward[:, 1:], next_mean, next_std)
     terms["pred_rw"] = masked_mean(nll, has_next[:, :-1] & acted[:, 1:])
 
+    if "mate_obs" in batch:
+        terms.update(mate_terms(model, batch, theta_s[:, -1], theta_r[:, -1]))
+
     parts = model.change_factors.kl_parts(factors, masks)
     for name, (mean_q, std_q, mean_p, std_p) in parts.items():
         kl_dims = gaussian_kl(mean_q, std_q, mean_p, std_p)
@@ -125,6 +132,23 @@ def compute_terms(
     if surrogates:
         terms["mask_contrast"] = torch.stack(surrogates).sum()
     return terms
+
+
+def mate_terms(model: FNVAE, batch: dict[str, torch.Tensor], theta_s: torch.Tensor,
+               theta_r: torch.Tensor) -> dict[str, torch.Tensor]:
+    """`rec_dyn_mates`, `rec_rw_mates`: the window's last-segment θ^s, θ^r `(B, p)`, `(B, q)`
+    decoding the transitions and rewards of its segment mates (`FNVAEConfig.segment_mates`)."""
+    obs, prev_obs = model.encode(batch["mate_obs"]), model.encode(batch["mate_prev_obs"])
+    b, k = obs.shape[:2]
+    masks = model.masks.sample((b, k))
+    has_prev, acted = batch["mate_has_prev"], batch["mate_acted"]
+    mean, std = model.transition(prev_obs, batch["mate_prev_action"],
+                                 theta_s.unsqueeze(1).expand(b, k, -1), masks, has_prev)
+    reward_mean, reward_std = model.reward(obs, batch["mate_action"],
+                                           theta_r.unsqueeze(1).expand(b, k, -1), masks, acted)
+    reward = model.normalize_reward(batch["mate_reward"])
+    return {"rec_dyn_mates": masked_mean(gaussian_nll(obs, mean, std).sum(-1), has_prev),
+            "rec_rw_mates": masked_mean(gaussian_nll(reward, reward_mean, reward_std), acted)}
 
 
 def weighted_total(terms: dict[str, torch.Tensor], model: FNVAE) -> torch.Tensor:

@@ -21,6 +21,9 @@ from pixel_fans.model.objective import fnvae_loss
 from pixel_fans.model.types import Carry
 
 SEQUENCE_KEYS = ("obs", "action", "reward", "is_first", "change_point", "is_last")
+MATE_KEYS = ("mate_obs", "mate_prev_obs", "mate_action", "mate_prev_action", "mate_reward",
+             "mate_has_prev", "mate_acted")
+"""A window's segment mates (`ReplayBuffer.sample_sequences(mates=K)`), where drawn."""
 THETA_CHAIN = ("theta_s", "theta_r", "theta_s_prev", "theta_r_prev", "has_theta", "has_prev")
 """The `Carry` fields of the θ chain."""
 
@@ -28,13 +31,17 @@ THETA_CHAIN = ("theta_s", "theta_r", "theta_s_prev", "theta_r_prev", "has_theta"
 def to_model_batch(sample: Mapping[str, np.ndarray], device: torch.device
                    ) -> dict[str, torch.Tensor]:
     """A replay `sample_sequences` dict as the FN-VAE's batch (`pixel_fans.model.batch`)."""
-    batch = {key: torch.as_tensor(np.asarray(sample[key])) for key in SEQUENCE_KEYS}
-    for key in ("is_first", "change_point", "is_last"):
-        batch[key] = batch[key].bool()
+    keys = SEQUENCE_KEYS + tuple(key for key in MATE_KEYS if key in sample)
+    batch = {key: torch.as_tensor(np.asarray(sample[key])) for key in keys}
+    for key in ("is_first", "change_point", "is_last", "mate_has_prev", "mate_acted"):
+        if key in batch:
+            batch[key] = batch[key].bool()
     if batch["obs"].dtype != torch.uint8:
         batch["obs"] = batch["obs"].float()
-    batch["action"] = batch["action"].float()
-    batch["reward"] = batch["reward"].float()
+    for key in ("action", "reward", "mate_obs", "mate_prev_obs", "mate_action",
+                "mate_prev_action", "mate_reward"):
+        if key in batch:
+            batch[key] = batch[key].float()
     return {key: value.to(device) for key, value in batch.items()}
 
 
@@ -65,11 +72,13 @@ def burn_in_carry(model: FNVAE, batch: Mapping[str, torch.Tensor], chain: Carry 
     training = model.training
     model.eval()
     with torch.no_grad():
-        _, carry = model.observe({key: value[:, :steps] for key, value in batch.items()})
+        _, carry = model.observe({key: value[:, :steps] for key, value in batch.items()
+                                  if key not in MATE_KEYS})
     model.train(training)
     if chain is not None:
         carry = carry._replace(**{key: getattr(chain, key) for key in THETA_CHAIN})
-    return {key: value[:, steps:] for key, value in batch.items()}, carry
+    return {key: value if key in MATE_KEYS else value[:, steps:]
+            for key, value in batch.items()}, carry
 
 
 class ModelUpdater:

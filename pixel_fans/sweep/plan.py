@@ -188,7 +188,9 @@ def is_done(run: PlannedRun) -> bool:
     if result is None:
         return False
     planned = compared_values(json.loads(run.config.to_json()))
-    saved = compared_values(result.config)
+    # read through the config class, so a field added since the result was saved takes its
+    # default: the value the older version ran with
+    saved = compared_values(json.loads(TrainConfig.from_json(json.dumps(result.config)).to_json()))
     differ = sorted(path for path in planned.keys() | saved.keys()
                     if planned.get(path) != saved.get(path))
     if differ:

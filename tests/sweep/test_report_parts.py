@@ -1,6 +1,7 @@
 """The parts of a sweep and a report that need no training: planning and its one-line errors,
 the adaptation latency on traces of known lag, the Wilcoxon test and the normalised score."""
 
+import json
 import math
 from pathlib import Path
 
@@ -137,3 +138,11 @@ def test_a_result_is_done_only_for_its_own_config(tmp_path: Path) -> None:
         is_done(planned("--total-steps", "60"))
     with pytest.raises(SweepError, match=r"another config \(it differs in sac.tau\)"):
         is_done(planned("--sac.tau", "0.01"))
+    # a result saved before a config field existed ran that field's default: still done
+    saved = out / "half_cheetah_wind_aep-sac-s0" / "config.json"
+    older = json.loads(saved.read_text())
+    del older["model"]["segment_mates"]
+    saved.write_text(json.dumps(older))
+    assert is_done(planned())
+    with pytest.raises(SweepError, match=r"differs in model\.segment_mates"):
+        is_done(planned("--model.segment-mates", "4"))
