@@ -339,9 +339,10 @@ class ReplayBuffer:
         Where θ^s and θ^r are stored, also the θ chain that acting carried into each window's
         slot `burn_in` (`_theta_chain` of the slot before it), so that a model trained on the
         window from there starts from the θ_{m-1} it acted with.
-        mates: also that many slots drawn uniformly from the change segment of each window's last
-        slot, before, inside or after the window, or within `mate_radius` steps of a one-slot
-        segment (`_segment_mates`).
+        mates: also that many segment mates per window: each of a step of the window drawn
+        uniformly (mate_anchor `(B, K)`, its position in the window after the burn-in), drawn
+        from that step's change segment, before, inside or after the window, or within
+        `mate_radius` steps of a one-slot segment (`_segment_mates`).
         """
         if length < 1 or burn_in < 0:
             raise ValueError(f"length must be >= 1 and burn_in >= 0, got {length}, {burn_in}")
@@ -362,12 +363,15 @@ class ReplayBuffer:
         if "theta_s" in arrays and "theta_r" in arrays:
             batch.update(self._theta_chain(logical[:, burn_in] - 1))
         if mates:
-            batch.update(self._segment_mates(logical[:, -1], mates, mate_radius, rng))
+            anchor = rng.integers(burn_in, length, (batch_size, mates))
+            batch.update(self._segment_mates(np.take_along_axis(logical, anchor, 1), mate_radius,
+                                             rng))
+            batch["mate_anchor"] = anchor - burn_in
         return batch
 
-    def _segment_mates(self, slots: np.ndarray, count: int, radius: int,
-                       rng: np.random.Generator) -> dict[str, np.ndarray]:
-        """`count` slots drawn uniformly from the change segment of each of `slots` `(B,)`
+    def _segment_mates(self, slots: np.ndarray, radius: int, rng: np.random.Generator
+                       ) -> dict[str, np.ndarray]:
+        """One slot drawn uniformly from the change segment of each of `slots` `(B, K)`
         (logical) or, where that segment is the one slot (continuous change), from the slots
         within `radius` steps of it in its episode, with the slot before each.
 
@@ -378,16 +382,14 @@ class ReplayBuffer:
         if self.pixels:
             raise ValueError("segment mates are drawn for symbolic observations only")
         first, last = self._segment_starts()[slots], self.segment_ends()[slots]
-        mate = first[:, None] + (rng.random((slots.size, count))
-                                 * (last - first + 1)[:, None]).astype(np.int64)
+        mate = first + (rng.random(slots.shape) * (last - first + 1)).astype(np.int64)
         arrays = self._arrays
         if radius:  # one-slot segments (continuous change): the neighbours of the same episode
-            near = slots[:, None] + rng.integers(-radius, radius + 1, (slots.size, count))
+            near = slots + rng.integers(-radius, radius + 1, slots.shape)
             inside = (near >= 0) & (near < self._size)
             step = arrays["step"][self._physical(np.clip(near, 0, self._size - 1))]
-            same = inside & (step - arrays["step"][self._physical(slots)][:, None]
-                             == near - slots[:, None])
-            mate = np.where((first == last)[:, None], np.where(same, near, slots[:, None]), mate)
+            same = inside & (step - arrays["step"][self._physical(slots)] == near - slots)
+            mate = np.where(first == last, np.where(same, near, slots), mate)
         now, before = self._physical(mate), self._physical(np.maximum(mate - 1, 0))
         return {
             "mate_obs": arrays["obs"][now], "mate_action": arrays["action"][now],

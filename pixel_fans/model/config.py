@@ -53,9 +53,10 @@ class FNVAEConfig:
     """`segment`: one θ per change segment, the filtered posterior at its last step (Alg. A2);
     `step`: every step decodes with its own filtered θ."""
     segment_mates: int = 0
-    """Steps drawn from anywhere in each training window's last change segment (before, inside
-    or after the window) whose rewards and transitions are also decoded with that segment's θ:
-    a θ that must explain its whole segment cannot be a summary of the window's own rewards.
+    """Steps per training window whose rewards and transitions are also decoded with a held θ of
+    the window: each is drawn from the change segment of a step of the window picked at random
+    (before, inside or after the window) and decoded with that segment's θ. A θ that must
+    explain its whole segment cannot be a summary of the window's own rewards.
     Symbolic only (a pixel state is inferred from its history, so a lone step has none; pixel
     models train without mates); 0 (the paper) decodes the window alone."""
     mate_radius: int = 5

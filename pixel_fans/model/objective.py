@@ -24,8 +24,8 @@ them, divided by B·T (a per-step rate, so a segment pays once); `smooth` averag
 B·(T-1) step pairs; `sparse` is the plain weighted L1 over mask probabilities, once per update.
 
 Segment mates (`FNVAEConfig.segment_mates`, not in the appendix): `rec_dyn_mates` and
-`rec_rw_mates` score the transitions and rewards of K steps of the last change segment of each
-sequence under that segment's held θ^s, θ^r, weighted as the rec terms.
+`rec_rw_mates` score the transitions and rewards of K steps drawn from the change segments of
+each sequence's steps under those segments' held θ^s, θ^r, weighted as the rec terms.
 """
 
 from __future__ import annotations
@@ -116,7 +116,7 @@ def compute_terms(
     terms["pred_rw"] = masked_mean(nll, has_next[:, :-1] & acted[:, 1:])
 
     if "mate_obs" in batch:
-        terms.update(mate_terms(model, batch, theta_s[:, -1], theta_r[:, -1]))
+        terms.update(mate_terms(model, batch, theta_s, theta_r))
 
     parts = model.change_factors.kl_parts(factors, masks)
     for name, (mean_q, std_q, mean_p, std_p) in parts.items():
@@ -136,16 +136,17 @@ def compute_terms(
 
 def mate_terms(model: FNVAE, batch: dict[str, torch.Tensor], theta_s: torch.Tensor,
                theta_r: torch.Tensor) -> dict[str, torch.Tensor]:
-    """`rec_dyn_mates`, `rec_rw_mates`: the window's last-segment θ^s, θ^r `(B, p)`, `(B, q)`
-    decoding the transitions and rewards of its segment mates (`FNVAEConfig.segment_mates`)."""
+    """`rec_dyn_mates`, `rec_rw_mates`: the held θ^s, θ^r `(B, T, p)`, `(B, T, q)` of each mate's
+    anchor step decoding the mate's transition and reward (`FNVAEConfig.segment_mates`)."""
+    anchor = batch["mate_anchor"].unsqueeze(-1)
+    theta_s = theta_s.gather(1, anchor.expand(-1, -1, theta_s.shape[-1]))
+    theta_r = theta_r.gather(1, anchor.expand(-1, -1, theta_r.shape[-1]))
     obs, prev_obs = model.encode(batch["mate_obs"]), model.encode(batch["mate_prev_obs"])
     b, k = obs.shape[:2]
     masks = model.masks.sample((b, k))
     has_prev, acted = batch["mate_has_prev"], batch["mate_acted"]
-    mean, std = model.transition(prev_obs, batch["mate_prev_action"],
-                                 theta_s.unsqueeze(1).expand(b, k, -1), masks, has_prev)
-    reward_mean, reward_std = model.reward(obs, batch["mate_action"],
-                                           theta_r.unsqueeze(1).expand(b, k, -1), masks, acted)
+    mean, std = model.transition(prev_obs, batch["mate_prev_action"], theta_s, masks, has_prev)
+    reward_mean, reward_std = model.reward(obs, batch["mate_action"], theta_r, masks, acted)
     reward = model.normalize_reward(batch["mate_reward"])
     return {"rec_dyn_mates": masked_mean(gaussian_nll(obs, mean, std).sum(-1), has_prev),
             "rec_rw_mates": masked_mean(gaussian_nll(reward, reward_mean, reward_std), acted)}

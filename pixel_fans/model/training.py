@@ -22,7 +22,7 @@ from pixel_fans.model.types import Carry
 
 SEQUENCE_KEYS = ("obs", "action", "reward", "is_first", "change_point", "is_last")
 MATE_KEYS = ("mate_obs", "mate_prev_obs", "mate_action", "mate_prev_action", "mate_reward",
-             "mate_has_prev", "mate_acted")
+             "mate_has_prev", "mate_acted", "mate_anchor")
 """A window's segment mates (`ReplayBuffer.sample_sequences(mates=K)`), where drawn."""
 THETA_CHAIN = ("theta_s", "theta_r", "theta_s_prev", "theta_r_prev", "has_theta", "has_prev")
 """The `Carry` fields of the θ chain."""

@@ -1,5 +1,5 @@
-"""Segment mates (`FNVAEConfig.segment_mates`): steps of a window's last change segment whose
-rewards and transitions that segment's θ must also explain.
+"""Segment mates (`FNVAEConfig.segment_mates`): steps of the change segments of a window's steps
+whose rewards and transitions those segments' θ must also explain.
 
 The replay is filled from the real generated process (`generated_fnmdp`) with its own change
 points: within-episode (a segment every 10 steps) and continuous (a segment per step); a small
@@ -79,39 +79,46 @@ def check_mate_arrays(replay: ReplayBuffer, batch: dict[str, np.ndarray]) -> np.
     return mate
 
 
-def test_mates_come_from_the_window_ends_segment_and_cover_it() -> None:
+def anchors(replay: ReplayBuffer, batch: dict[str, np.ndarray], burn_in: int = 0) -> np.ndarray:
+    """The logical slot of each mate's anchor step `(B, K)` (anchors count after the burn-in)."""
+    window = batch["index"][:, burn_in:] - (replay.written - len(replay))
+    return np.take_along_axis(window, batch["mate_anchor"], 1)
+
+
+def test_mates_come_from_their_anchor_steps_segment_and_cover_the_window() -> None:
     replay = filled_replay("within_episode")
-    batch = replay.sample_sequences(64, 10, np.random.default_rng(1), mates=40)
-    mate = check_mate_arrays(replay, batch)
-    window_end = batch["index"][:, -1] - (replay.written - len(replay))
-    for row, end in enumerate(window_end):
-        first, last = segment_of(replay, int(end))
-        assert last - first <= 10  # within-episode segments are 10 steps (11 with o_H)
-        assert set(mate[row]) <= set(range(first, last + 1)), row
-    # 40 uniform draws over at most 11 slots leave none out (by chance: p < 11·(10/11)^40 ≈ 0.24
-    # per row, so ask only that most rows are covered whole)
-    covered = [set(mate[row]) == set(range(*np.add(segment_of(replay, int(end)), (0, 1))))
-               for row, end in enumerate(window_end)]
-    assert np.mean(covered) > 0.5
+    batch = replay.sample_sequences(64, 10, np.random.default_rng(1), mates=40, burn_in=3)
+    mate, anchor = check_mate_arrays(replay, batch), anchors(replay, batch, burn_in=3)
+    assert batch["mate_anchor"].min() == 0 and batch["mate_anchor"].max() == 9  # after burn-in
+    for row in range(len(mate)):
+        for j in range(mate.shape[1]):
+            first, last = segment_of(replay, int(anchor[row, j]))
+            assert last - first <= 10  # within-episode segments are 10 steps (11 with o_H)
+            assert first <= mate[row, j] <= last, (row, j)
+    # a window over several segments draws mates from each, before and after the window too
+    window = batch["index"][:, 3:] - (replay.written - len(replay))
+    two = [row for row in range(len(window))
+           if segment_of(replay, int(window[row, 0])) != segment_of(replay, int(window[row, -1]))]
+    assert two
+    for row in two:
+        assert mate[row].min() < window[row, 0] or mate[row].max() > window[row, -1]
+        mates_in = {segment_of(replay, int(slot)) for slot in mate[row]}
+        assert mates_in == {segment_of(replay, int(slot)) for slot in window[row]}, row
 
 
 def test_a_one_step_segment_draws_its_neighbours_in_the_same_episode() -> None:
     replay = filled_replay("continuous")
     batch = replay.sample_sequences(64, 10, np.random.default_rng(2), mates=12, mate_radius=3)
-    mate = check_mate_arrays(replay, batch)
+    mate, anchor = check_mate_arrays(replay, batch), anchors(replay, batch)
     step = replay.stored("step")
-    window_end = batch["index"][:, -1] - (replay.written - len(replay))
-    offsets = mate - window_end[:, None]
+    offsets = mate - anchor
     assert np.abs(offsets).max() == 3 and (offsets != 0).any()
-    np.testing.assert_array_equal(step[mate] - step[window_end][:, None], offsets)
-    # without a radius the mates stay in the segment: the slot itself (or, for an episode's
+    np.testing.assert_array_equal(step[mate] - step[anchor], offsets)
+    # without a radius the mates stay in the segment: the step itself (or, for an episode's
     # final observation, which no change point starts, the step before it too)
     alone = replay.sample_sequences(32, 10, np.random.default_rng(2), mates=4)
-    first_kept = replay.written - len(replay)
-    for row, end in enumerate(alone["index"][:, -1] - first_kept):
-        first, last = segment_of(replay, int(end))
-        assert last - first <= 1
-        assert set(alone["mate_index"][row] - first_kept) <= {first, last}
+    mate, anchor = check_mate_arrays(replay, alone), anchors(replay, alone)
+    assert (np.abs(mate - anchor) <= 1).all() and (mate <= anchor).all()
 
 
 def test_the_segments_theta_is_trained_to_explain_its_mates() -> None:
@@ -136,6 +143,9 @@ def test_the_segments_theta_is_trained_to_explain_its_mates() -> None:
     assert moved.terms["rec_rw_mates"] != out.terms["rec_rw_mates"]
     for name in ("rec_rw", "rec_dyn", "kl_theta_r"):
         torch.testing.assert_close(moved.terms[name], out.terms[name])
+    # each mate is decoded with its anchor's segment θ: another anchor, another term
+    moved_anchor = {**batch, "mate_anchor": 9 - batch["mate_anchor"]}
+    assert fnvae_loss(model, moved_anchor).terms["rec_rw_mates"] != out.terms["rec_rw_mates"]
     without = {key: value for key, value in batch.items() if not key.startswith("mate_")}
     assert "rec_rw_mates" not in fnvae_loss(model, without).terms
 
@@ -145,4 +155,4 @@ def test_pixel_replays_refuse_mates() -> None:
     env.close()
     replay = ReplayBuffer.for_spec(spec, capacity=10)
     with pytest.raises(ValueError, match="symbolic observations only"):
-        replay._segment_mates(np.zeros(1, np.int64), 2, 0, np.random.default_rng(0))
+        replay._segment_mates(np.zeros((1, 2), np.int64), 0, np.random.default_rng(0))
