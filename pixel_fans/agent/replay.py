@@ -339,10 +339,10 @@ class ReplayBuffer:
         Where θ^s and θ^r are stored, also the θ chain that acting carried into each window's
         slot `burn_in` (`_theta_chain` of the slot before it), so that a model trained on the
         window from there starts from the θ_{m-1} it acted with.
-        mates: also that many segment mates per window: each of a step of the window drawn
-        uniformly (mate_anchor `(B, K)`, its position in the window after the burn-in), drawn
-        from that step's change segment, before, inside or after the window, or within
-        `mate_radius` steps of a one-slot segment (`_segment_mates`).
+        mates: also that many segment mates per window (`_segment_mates`): for each, a step of
+        the window is drawn uniformly (mate_anchor `(B, K)`, its position after the burn-in),
+        then a slot of that step's change segment, before, inside or after the window (within
+        `mate_radius` steps for a one-slot segment).
         """
         if length < 1 or burn_in < 0:
             raise ValueError(f"length must be >= 1 and burn_in >= 0, got {length}, {burn_in}")

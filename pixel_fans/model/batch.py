@@ -10,9 +10,10 @@ A batch is a dict of tensors over B sequences of T steps. Row t holds what happe
     is_last      (B, T) bool, optional                         o_t ends an episode: a_t, r_t are
                                                                padding (absent: no padding)
 
-Optionally, K segment mates per sequence (`FNVAEConfig.segment_mates`, symbolic only): steps of
-the change segment of the sequence's last step, each with the step before it:
+Optionally, K segment mates per sequence (`FNVAEConfig.segment_mates`, symbolic only): steps j
+of the change segment of the sequence's step `mate_anchor`, each with the step before it:
 
+    mate_anchor                    (B, K) int64      the step (0..T-1) whose segment j is in
     mate_obs, mate_prev_obs        (B, K, d) float   o_j and o_{j-1}
     mate_action, mate_prev_action  (B, K, m) float   a_j and a_{j-1}
     mate_reward                    (B, K) float      r_j
