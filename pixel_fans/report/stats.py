@@ -143,13 +143,20 @@ def normalised_scores(rows: list[TaskRow], method: str) -> np.ndarray | None:
 
 def _bootstrap(score_dict: dict, aggregate: object) -> tuple[dict, dict]:
     """rliable's stratified-bootstrap estimates, seeded (its `random_state` is what arch<8 warns
-    about; the numbers are the same)."""
+    about; the numbers are the same). rliable 1.2's independent bootstrap, for two score sets
+    (the probability of improvement), draws from numpy's global generator whatever
+    `random_state` says, so that generator is seeded here too, and restored after."""
     from rliable import library
 
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", FutureWarning)
-        return library.get_interval_estimates(score_dict, aggregate, reps=BOOTSTRAP_REPS,
-                                              random_state=np.random.RandomState(0))
+    global_state = np.random.get_state()
+    np.random.seed(0)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FutureWarning)
+            return library.get_interval_estimates(score_dict, aggregate, reps=BOOTSTRAP_REPS,
+                                                  random_state=np.random.RandomState(0))
+    finally:
+        np.random.set_state(global_state)
 
 
 def iqm(rows: list[TaskRow], method: str) -> Aggregate | None:

@@ -11,7 +11,7 @@ from run_helpers import debug_run
 
 from pixel_fans.report.__main__ import main as report_main
 from pixel_fans.report.latency import factor_latency, trace_latencies
-from pixel_fans.report.stats import TaskRow, wilcoxon_greater
+from pixel_fans.report.stats import TaskRow, probability_of_improvement, wilcoxon_greater
 from pixel_fans.run.results import read_result_files, write_result_files
 from pixel_fans.sweep.__main__ import main as sweep_main
 from pixel_fans.sweep.__main__ import parse_sweep
@@ -56,6 +56,24 @@ def test_a_change_never_reached_is_counted_as_such() -> None:
     truth = np.repeat([0.0, 1.0], 10)
     latency = factor_latency("f", episode, truth, np.zeros(20))
     assert latency.reached == 0 and math.isnan(latency.steps) and math.isnan(latency.episodes)
+
+
+def test_the_probability_of_improvement_ignores_numpys_global_generator() -> None:
+    rows = []
+    for task, shift in (("half_cheetah_wind_aep", 1.0), ("half_cheetah_speed_aep", -2.0)):
+        row = TaskRow(task, False)
+        row.returns["sac"] = {seed: -30.0 + 3.0 * math.sin(seed) for seed in range(5)}
+        row.returns["fans"] = {seed: -30.0 + shift + 3.0 * math.cos(seed) for seed in range(5)}
+        rows.append(row)
+    estimates = []
+    for draws in (0, 7):  # rliable 1.2 draws from the global generator: leave it elsewhere
+        np.random.seed(123)
+        np.random.random(draws)
+        before = np.random.get_state()[1].copy()
+        estimates.append(probability_of_improvement(rows, "fans", "sac"))
+        np.testing.assert_array_equal(np.random.get_state()[1], before)  # and restored
+    assert estimates[0] == estimates[1]
+    assert estimates[0] is not None and estimates[0].low < estimates[0].value < estimates[0].high
 
 
 def test_wilcoxon_and_the_normalised_score() -> None:
