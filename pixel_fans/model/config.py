@@ -148,6 +148,9 @@ class FNVAEConfig:
             raise ValueError(f"mask_threshold must lie in (0, 1), got {self.mask_threshold}")
         if self.mask_warmup_steps < 0 or self.mask_anneal_steps < 0:
             raise ValueError("mask_warmup_steps and mask_anneal_steps must be >= 0")
+        if self.segment_mates < 0 or self.mate_radius < 0:
+            raise ValueError(f"segment_mates and mate_radius must be >= 0, got "
+                             f"{self.segment_mates} and {self.mate_radius}")
         if self.latent_dim < 1 or self.smooth_window < 1:
             raise ValueError("latent_dim and smooth_window must be >= 1")
         if self.theta_s_dim < 1 or self.theta_r_dim < 1:

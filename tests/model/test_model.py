@@ -237,6 +237,9 @@ def test_config_defaults_are_the_appendix_values() -> None:
     assert cfg.cnn_filters == (32, 64, 128, 256, 256) and cfg.cnn_kernels == (5, 3, 3, 3, 4)
     with pytest.raises(ValueError, match="smoothness"):
         FNVAEConfig(smoothness="wiggly")
+    assert cfg.segment_mates == 0  # not in the appendix: off unless asked for
+    with pytest.raises(ValueError, match="segment_mates and mate_radius must be >= 0"):
+        FNVAEConfig(segment_mates=-1)
     model = FNVAE(make_spec(True), FNVAEConfig(latent_dim=40))
     # D.4's 40 latent change factors, split between θ^s and θ^r; never the spec's 1 and 2 names
     assert model.dims.state_dim == 40 and (model.dims.theta_s_dim, model.dims.theta_r_dim) == (
