@@ -14,7 +14,7 @@ from typing import Literal, get_args
 from pixel_fans.envs.spec import EnvSpec
 
 Smoothness = Literal["plain", "ma", "ema"]
-MaskGradient = Literal["straight_through", "contrast", "relaxed"]
+MaskGradient = Literal["straight_through", "leave_one_out", "contrast", "relaxed"]
 ThetaPosterior = Literal["segment", "step"]
 SMOOTHNESS_KINDS: tuple[str, ...] = get_args(Smoothness)
 MASK_GRADIENTS: tuple[str, ...] = get_args(MaskGradient)
@@ -71,8 +71,10 @@ class FNVAEConfig:
     """An edge is read as present when σ(logit) > this (binary masks, graph.json, s^min)."""
     mask_gradient: MaskGradient = "straight_through"
     """How mask logits learn (see `masks.py`): `straight_through` (hard Bernoulli draws, the
-    Gumbel-sigmoid relaxation's gradient), `contrast` (hard draws; each edge's gradient is the
-    loss with it drawn minus without, over the batch's steps) or `relaxed` (soft draws)."""
+    Gumbel-sigmoid relaxation's gradient), `leave_one_out` (the same, each edge's gradient taken
+    only at the steps where the child's other present parents were drawn), `contrast` (hard
+    draws; each edge's gradient is the loss with it drawn minus without, over the batch's steps)
+    or `relaxed` (soft draws)."""
     mask_tau_start: float = 1.0
     """Gumbel-sigmoid temperature at update 0."""
     mask_tau_end: float = 0.2

@@ -23,6 +23,14 @@ columns their possible parents, the layout of graph.json. Its edge probability i
   the L1 term alone can erode it; and a logit that saturated early (σ' ≈ 0) never moves again, so
   a proxy parent (one that helped only on the steps that dropped the true one, before those
   became rare) stays. Here an edge stays while its measured benefit exceeds its L1 weight.
+- `mask_gradient = "leave_one_out"`: the straight-through draws and gradient, but the gradient
+  to edge j→i is kept only at the steps where every other present parent of child i (σ(l) above
+  the threshold, over all the masks whose rows are i: a state's parents span C^{s→s}, C^{a→s}
+  and C^{θs→s}) was drawn (`leave_one_out`). Independent draws judge an edge averaged over its
+  siblings' absences: a state that merely correlates with a reward parent helps at every step
+  that drops the parent, and that help outweighs its L1 weight while the parent's logit sits near
+  σ 0.95; meanwhile the parent's own benefit, measured with the proxy present, barely exceeds its
+  L1 weight, so both stay. Judged given the other parents, the proxy's benefit is zero.
 - Warm-up: for the first `mask_warmup_steps` updates the draws come from detached logits and
   the sparsity term is zero, so the networks fit before any edge is judged; the anneal starts
   after it. Judged from the first update, an unfitted network gains nothing from a true parent,
@@ -101,6 +109,32 @@ def gumbel_sigmoid(logits: torch.Tensor, temperature: float, hard: bool = False)
     if not hard:
         return soft
     return (soft > 0.5).to(soft.dtype) + (soft - soft.detach())  # exactly 0/1 forward
+
+
+CHILD_GROUPS: tuple[tuple[str, ...], ...] = (
+    ("s_to_s", "a_to_s", "theta_s_to_s"), ("s_to_r", "a_to_r"), ("theta_s_to_theta_s",),
+    ("theta_r_to_theta_r",), ("s_to_o",))
+"""Masks whose rows are the same children (a state's parents span three masks), for the
+leave-one-out gradient."""
+
+
+def leave_one_out(draws: dict[str, torch.Tensor],
+                  present: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """Straight-through draws `(..., rows, cols)` whose gradient to edge j→i is kept only at the
+    steps where every other present parent of child i (`present`: σ(l) > threshold) was drawn:
+    the edge's benefit given the parents the graph has now, not averaged over their absences."""
+    gated = {}
+    for group in CHILD_GROUPS:
+        keys = [key for key in group if key in draws]
+        if not keys:
+            continue
+        hard = {key: draws[key].detach() for key in keys}
+        missing = {key: present[key] * (1.0 - hard[key]) for key in keys}
+        row_missing = sum(m.sum(-1, keepdim=True) for m in missing.values())
+        for key in keys:
+            others_drawn = (row_missing - missing[key]) < 0.5
+            gated[key] = hard[key] + others_drawn * (draws[key] - hard[key])
+    return gated
 
 
 def linear_temperature(step: int, start: float, end: float, steps: int) -> float:
@@ -216,6 +250,9 @@ class GraphMasks(nn.Module):
                                           self.config.mask_gradient != "relaxed")
             else:
                 out[key] = self.binary(key)
+        if self.relaxed and self.config.mask_gradient == "leave_one_out":
+            present = {key: self.binary(key).detach() for key in out}
+            out = leave_one_out(out, present)
         return out
 
     @property

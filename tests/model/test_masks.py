@@ -256,3 +256,34 @@ def test_contrast_mode_draws_hard_masks_without_gradient_and_learns_through_the_
         assert model.masks.logits["s_to_o"].grad.abs().sum() > 0
     model.eval()  # evaluation reads binary masks and adds no contrast term
     assert "mask_contrast" not in fnvae_loss(model, make_batch(pixels)).terms
+
+
+def test_leave_one_out_judges_each_edge_only_where_the_childs_other_parents_were_drawn() -> None:
+    model = make_model(False, mask_gradient="leave_one_out")
+    model.train()
+    logits = model.masks.logits
+    with torch.no_grad():  # state 0's present parents: s0, s1 (s→s) and a0 (a→s); s2 absent
+        for key in ("s_to_s", "a_to_s", "theta_s_to_s"):
+            logits[key][0].fill_(BLOCKED)
+        logits["s_to_s"][0, :2] = 0.5
+        logits["a_to_s"][0, 0] = 0.5
+        logits["s_to_s"][0, 2] = -0.5
+    torch.manual_seed(0)
+    draws = model.masks.sample((4000,))
+    s0, s1, s2 = (draws["s_to_s"][:, 0, j] for j in range(3))
+    a0 = draws["a_to_s"][:, 0, 0]
+    assert set(draws["s_to_s"].detach().unique().tolist()) <= {0.0, 1.0}
+    assert s0.detach().mean().item() == pytest.approx(torch.sigmoid(torch.tensor(0.5)).item(),
+                                                      abs=0.03)  # the draws of straight-through
+
+    def gradient(edge: torch.Tensor, key: str, steps: torch.Tensor) -> float:
+        return torch.autograd.grad((edge * steps).sum(), logits[key], retain_graph=True)[0][
+            0].abs().sum().item()
+
+    for edge, key, others in ((s0, "s_to_s", s1 * a0), (s1, "s_to_s", s0 * a0),
+                              (a0, "a_to_s", s0 * s1), (s2, "s_to_s", s0 * s1 * a0)):
+        others = others.detach()  # the steps where every other present parent was drawn
+        assert gradient(edge, key, 1.0 - others) == 0.0
+        assert gradient(edge, key, others) > 0.0
+    model.eval()  # evaluation reads the binary masks
+    assert torch.equal(model.masks.sample()["s_to_s"], model.masks.binary("s_to_s"))
