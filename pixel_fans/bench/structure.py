@@ -139,21 +139,28 @@ def best_abs_r(inferred: np.ndarray, target: np.ndarray) -> float:
     return max(finite, default=0.0)
 
 
-def format_report(scores: list[ProcessScore], argv: tuple[str, ...]) -> str:
-    """One row per process, then per size the mean and worst of each measure."""
+def report_header(processes: int, argv: tuple[str, ...]) -> list[str]:
+    """The report's title and column names."""
     shown = " ".join(argv) or "none"
-    lines = [f"generated_fnmdp: {len(scores)} processes, the trainer's model initialisation "
-             f"(train flags: {shown}); F1 FN-VAE / CI test",
-             f"{'size':<6}{'change':<16}{'seed':>4}"
-             + "".join(f"{key:>12}" for key in SHOWN_MASKS)
-             + f"{'|r| θs':>8}{'|r| θr':>8}{'θr~r-1':>8}{'s_min':>7}{'s':>6}"]
-    for score in scores:
-        lines.append(f"{score.size:<6}{score.change:<16}{score.process_seed:>4}"
-                     + "".join(f"{score.f1[k]:>7.2f}/{score.baseline_f1[k]:.2f}"
-                               for k in SHOWN_MASKS)
-                     + f"{score.r_theta_s:>8.2f}{score.r_theta_r:>8.2f}"
-                     + f"{score.r_theta_r_last_reward:>8.2f}"
-                     + f"{'yes' if score.s_min_exact else 'no':>7}{score.seconds:>6.0f}")
+    return [f"generated_fnmdp: {processes} processes, the trainer's model initialisation "
+            f"(train flags: {shown}); F1 FN-VAE / CI test",
+            f"{'size':<6}{'change':<16}{'seed':>4}"
+            + "".join(f"{key:>12}" for key in SHOWN_MASKS)
+            + f"{'|r| θs':>8}{'|r| θr':>8}{'θr~r-1':>8}{'s_min':>7}{'s':>6}"]
+
+
+def format_row(score: ProcessScore) -> str:
+    """One process's row: F1 per mask (FN-VAE / CI test), θ's |r|, s^min, seconds."""
+    return (f"{score.size:<6}{score.change:<16}{score.process_seed:>4}"
+            + "".join(f"{score.f1[k]:>7.2f}/{score.baseline_f1[k]:.2f}" for k in SHOWN_MASKS)
+            + f"{score.r_theta_s:>8.2f}{score.r_theta_r:>8.2f}"
+            + f"{score.r_theta_r_last_reward:>8.2f}"
+            + f"{'yes' if score.s_min_exact else 'no':>7}{score.seconds:>6.0f}")
+
+
+def format_summary(scores: list[ProcessScore]) -> list[str]:
+    """Per size, the mean and worst of each measure, and whether the goal is met."""
+    lines = []
     for size in dict.fromkeys(score.size for score in scores):
         group = [score for score in scores if score.size == size]
         lines.append(f"{size} ({len(group)} processes): mean / worst, FN-VAE | CI test")
@@ -170,7 +177,13 @@ def format_report(scores: list[ProcessScore], argv: tuple[str, ...]) -> str:
                              ("θ^r ~ r_t-1", [s.r_theta_r_last_reward for s in group])):
             lines.append(f"  {name:<11} {np.mean(values):.2f} / {min(values):.2f}")
         lines.append(f"  s_min exact {sum(s.s_min_exact for s in group)} of {len(group)}")
-    return "\n".join(lines)
+    return lines
+
+
+def format_report(scores: list[ProcessScore], argv: tuple[str, ...]) -> str:
+    """One row per process, then per size the mean and worst of each measure."""
+    return "\n".join([*report_header(len(scores), argv), *map(format_row, scores),
+                      *format_summary(scores)])
 
 
 def main(argv: list[str] | None = None) -> str:
@@ -185,12 +198,15 @@ def main(argv: list[str] | None = None) -> str:
     args = parser.parse_args(argv)
     jobs = [(size, seed) for size in args.sizes for seed in range(args.processes)]
     flags = tuple(args.train)
+    print("\n".join(report_header(len(jobs), flags)), flush=True)
+    scores = []
     with ProcessPoolExecutor(max_workers=max(args.workers, 1)) as pool:
-        scores = list(pool.map(score_process, *zip(*jobs, strict=True),
-                               [flags] * len(jobs)))
-    report = format_report(scores, flags)
-    print(report, flush=True)
-    return report
+        # each row as soon as it and those before it are scored: a long bench shows its progress
+        for score in pool.map(score_process, *zip(*jobs, strict=True), [flags] * len(jobs)):
+            scores.append(score)
+            print(format_row(score), flush=True)
+    print("\n".join(format_summary(scores)), flush=True)
+    return format_report(scores, flags)
 
 
 if __name__ == "__main__":
