@@ -111,23 +111,15 @@ def gumbel_sigmoid(logits: torch.Tensor, temperature: float, hard: bool = False)
     return (soft > 0.5).to(soft.dtype) + (soft - soft.detach())  # exactly 0/1 forward
 
 
-CHILD_GROUPS: tuple[tuple[str, ...], ...] = (
-    ("s_to_s", "a_to_s", "theta_s_to_s"), ("s_to_r", "a_to_r"), ("theta_s_to_theta_s",),
-    ("theta_r_to_theta_r",), ("s_to_o",))
-"""Masks whose rows are the same children (a state's parents span three masks), for the
-leave-one-out gradient."""
-
-
-def leave_one_out(draws: dict[str, torch.Tensor],
-                  present: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+def leave_one_out(draws: dict[str, torch.Tensor], present: dict[str, torch.Tensor],
+                  groups: list[list[str]]) -> dict[str, torch.Tensor]:
     """Straight-through draws `(..., rows, cols)` whose gradient to edge j→i is kept only at the
     steps where every other present parent of child i (`present`: σ(l) > threshold) was drawn:
-    the edge's benefit given the parents the graph has now, not averaged over their absences."""
+    the edge's benefit given the parents the graph has now, not averaged over their absences.
+    `groups`: the keys of masks whose rows are the same children (a state's parents span
+    C^{s→s}, C^{a→s} and C^{θs→s})."""
     gated = {}
-    for group in CHILD_GROUPS:
-        keys = [key for key in group if key in draws]
-        if not keys:
-            continue
+    for keys in groups:
         hard = {key: draws[key].detach() for key in keys}
         missing = {key: present[key] * (1.0 - hard[key]) for key in keys}
         row_missing = sum(m.sum(-1, keepdim=True) for m in missing.values())
@@ -204,6 +196,11 @@ class GraphMasks(nn.Module):
         self.register_buffer("temperature", torch.tensor(config.mask_tau_start))
         self.register_buffer("frozen", torch.tensor(False))
         self.register_buffer("warming_up", torch.tensor(config.mask_warmup_steps > 0))
+        children: dict[tuple[str, ...], list[str]] = {}
+        for key, spec in self.specs.items():
+            children.setdefault(spec.rows, []).append(key)
+        self.child_groups = list(children.values())
+        """Keys of the masks whose rows are the same children, for `leave_one_out`."""
 
     def anneal(self, step: int) -> float:
         """Set the warm-up flag and the relaxation temperature for update `step`; returns τ."""
@@ -252,7 +249,7 @@ class GraphMasks(nn.Module):
                 out[key] = self.binary(key)
         if self.relaxed and self.config.mask_gradient == "leave_one_out":
             present = {key: self.binary(key).detach() for key in out}
-            out = leave_one_out(out, present)
+            out = leave_one_out(out, present, self.child_groups)
         return out
 
     @property
