@@ -248,7 +248,7 @@ class GraphMasks(nn.Module):
             else:
                 out[key] = self.binary(key)
         if self.relaxed and self.config.mask_gradient == "leave_one_out":
-            present = {key: self.binary(key).detach() for key in out}
+            present = {key: self.binary(key) for key in out}  # thresholded: no gradient
             out = leave_one_out(out, present, self.child_groups)
         return out
 
