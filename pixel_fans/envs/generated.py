@@ -13,7 +13,8 @@ the product of two of them inside its tanh,
 
 Sizes (`size`): `small` d = 5 (one a distractor), m = 2, one θ^s; `large` d = 10 (two
 distractors), m = 3, two θ^s. Distractors evolve on their own and may follow core states, but no
-core state and not the reward reads them, so they are never in s^min.
+core state and not the reward reads them, so they are never in s^min. Every core state is
+controllable: an action reaches it along the graph (so under a random policy it varies).
 
 Schedules (`change`; i the episode, t the global step):
 `across_episode` θ^s_j = sin(0.5 i + j), θ^r = cos(0.3 i);
@@ -45,7 +46,9 @@ def generated_graph(d: int, m: int, p: int, distractors: int,
                     rng: np.random.Generator) -> dict[str, np.ndarray]:
     """A sparse random graph, rows children: self-edges on most states, about one cross edge per
     two core states, an action parent on most states (each action drives one at least), each θ^s
-    on one to half of the core states, and the reward on about a third of them and on a0."""
+    on one to half of the core states, and the reward on about a third of them and on a0.
+    Every core state is controllable (`uncontrollable_states`): one that no action reaches is
+    given an action parent."""
     core = d - distractors
     s_to_s = np.zeros((d, d), dtype=int)
     for k in range(d):
@@ -71,8 +74,29 @@ def generated_graph(d: int, m: int, p: int, distractors: int,
     s_to_r[0, rng.choice(core, size=max(1, round(core / 3)), replace=False)] = 1
     a_to_r = np.zeros((1, m), dtype=int)
     a_to_r[0, 0] = 1
+    # Last, so that a process which needs no fix draws exactly what it drew before the rule.
+    while (uncontrolled := uncontrollable_states(s_to_s, a_to_s, core)).size:
+        a_to_s[uncontrolled[0], rng.integers(m)] = 1
     return {"s->s": s_to_s, "a->s": a_to_s, "theta_s->s": theta_to_s, "s->r": s_to_r,
             "a->r": a_to_r}
+
+
+def uncontrollable_states(s_to_s: np.ndarray, a_to_s: np.ndarray, core: int) -> np.ndarray:
+    """The core states (rows of the child-major masks `s_to_s` `(d, d)`, `a_to_s` `(d, m)`) that
+    no directed path from an action reaches, in increasing order.
+
+    Such a state is noise around a constant, or a function of θ^s alone, under any policy: as a
+    reward parent its effect was below the reward noise (a parentless state of std σ_s = 0.05
+    carried 0.2% of `large` 1's reward variance before the rule), so neither the FN-VAE nor the
+    CI test could find the edge, and a benchmark of structure learning should not ask it to.
+    """
+    reached = a_to_s.any(1)
+    while True:
+        grown = reached | (s_to_s[:, reached].any(1))
+        if (grown == reached).all():
+            break
+        reached = grown
+    return np.flatnonzero(~reached[:core])
 
 
 class GeneratedFNMDP(SyntheticFNMDP):

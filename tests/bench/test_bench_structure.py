@@ -9,7 +9,7 @@ import pytest
 from pixel_fans.bench.ci_baseline import ci_baseline, f1_score, mask_f1
 from pixel_fans.bench.structure import SHOWN_MASKS, main, score_process
 from pixel_fans.envs import make_env
-from pixel_fans.envs.generated import CHANGES, GeneratedFNMDP
+from pixel_fans.envs.generated import CHANGES, GeneratedFNMDP, uncontrollable_states
 
 
 def test_f1_on_hand_made_masks() -> None:
@@ -100,3 +100,18 @@ def test_scores_come_from_the_trainers_initialisation() -> None:
     assert score.change == "continuous" and set(score.f1) == set(SHOWN_MASKS)
     assert 0.0 <= score.r_theta_s <= 1.0 and 0.0 <= score.r_theta_r <= 1.0
     assert 0.0 <= score.r_theta_r_last_reward <= 1.0
+
+
+def test_every_core_state_of_a_generated_process_is_controllable() -> None:
+    """An action reaches every core state along the graph; before the rule, `large` 1's reward
+    parent s3 had no parent at all and `small` 0's s0 only itself."""
+    for size, seed in [("small", 0), ("large", 1), ("large", 9)]:
+        process = GeneratedFNMDP(size=size, process_seed=seed, change=CHANGES[seed % 3])
+        graph = process.true_graph()
+        core = graph["s->s"].shape[0] - process.distractors
+        assert uncontrollable_states(graph["s->s"], graph["a->s"], core).size == 0
+    # a chain a0 → s0 → s1 is controlled; s2 (only itself) and s3 (only θ) are not
+    s_to_s = np.array([[0, 0, 0, 0], [1, 0, 0, 0], [0, 0, 1, 0], [0, 0, 0, 0]])
+    a_to_s = np.array([[1], [0], [0], [0]])
+    assert uncontrollable_states(s_to_s, a_to_s, core=4).tolist() == [2, 3]
+    assert uncontrollable_states(s_to_s, a_to_s, core=2).tolist() == []
