@@ -69,12 +69,14 @@ class FNVAEConfig:
     """Initial mask logit: masks start dense (σ(3) ≈ 0.95) and the L1 term prunes them."""
     mask_threshold: float = 0.5
     """An edge is read as present when σ(logit) > this (binary masks, graph.json, s^min)."""
-    mask_gradient: MaskGradient = "straight_through"
-    """How mask logits learn (see `masks.py`): `straight_through` (hard Bernoulli draws, the
-    Gumbel-sigmoid relaxation's gradient), `leave_one_out` (the same, each edge's gradient taken
-    only at the steps where the child's other present parents were drawn), `contrast` (hard
-    draws; each edge's gradient is the loss with it drawn minus without, over the batch's steps)
-    or `relaxed` (soft draws)."""
+    mask_gradient: MaskGradient = "leave_one_out"
+    """How mask logits learn (see `masks.py`): `leave_one_out` (hard Bernoulli draws with the
+    Gumbel-sigmoid relaxation's gradient, each edge's gradient taken only at the steps where the
+    child's other present parents were drawn: against `straight_through` on six generated
+    processes, s→s higher on all six and C^{θs→s} on four, docs/structure.md),
+    `straight_through` (the same without the leave-one-out selection: the paper's masks),
+    `contrast` (hard draws; each edge's gradient is the loss with it drawn minus without, over
+    the batch's steps) or `relaxed` (soft draws)."""
     mask_tau_start: float = 1.0
     """Gumbel-sigmoid temperature at update 0."""
     mask_tau_end: float = 0.2

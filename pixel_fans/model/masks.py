@@ -5,7 +5,7 @@ columns their possible parents, the layout of graph.json. Its edge probability i
 
 - Training (and the graph not frozen): a relaxed sample σ((l + log u − log(1 − u)) / τ),
   u ~ U(0, 1) — the binary-concrete / Gumbel-sigmoid relaxation — drawn independently for every
-  step of the batch (`sample(shape)`). With `mask_gradient = "straight_through"` (default) the
+  step of the batch (`sample(shape)`). With `mask_gradient = "straight_through"` the
   forward pass uses the hard sample 1(relaxed > 0.5), which is exactly Bernoulli(σ(l)), and the
   gradient is the relaxed one; `"relaxed"` uses the soft sample itself. Why hard draws: with a
   soft mask M the networks can undo the L1 pressure by scaling up the weights behind M (only M·w
@@ -23,14 +23,15 @@ columns their possible parents, the layout of graph.json. Its edge probability i
   the L1 term alone can erode it; and a logit that saturated early (σ' ≈ 0) never moves again, so
   a proxy parent (one that helped only on the steps that dropped the true one, before those
   became rare) stays. Here an edge stays while its measured benefit exceeds its L1 weight.
-- `mask_gradient = "leave_one_out"`: the straight-through draws and gradient, but the gradient
-  to edge j→i is kept only at the steps where every other present parent of child i (σ(l) above
-  the threshold, over all the masks whose rows are i: a state's parents span C^{s→s}, C^{a→s}
-  and C^{θs→s}) was drawn (`leave_one_out`). Independent draws judge an edge averaged over its
-  siblings' absences: a state that merely correlates with a reward parent helps at every step
-  that drops the parent, and that help outweighs its L1 weight while the parent's logit sits near
-  σ 0.95; meanwhile the parent's own benefit, measured with the proxy present, barely exceeds its
-  L1 weight, so both stay. Judged given the other parents, the proxy's benefit is zero.
+- `mask_gradient = "leave_one_out"` (default): the straight-through draws and gradient, but the
+  gradient to edge j→i is kept only at the steps where every other present parent of child i
+  (σ(l) above the threshold, over all the masks whose rows are i: a state's parents span
+  C^{s→s}, C^{a→s} and C^{θs→s}) was drawn (`leave_one_out`). Independent draws judge an edge
+  averaged over its siblings' absences: a state that merely correlates with a reward parent
+  helps at every step that drops the parent, and that help outweighs its L1 weight while the
+  parent's logit sits near σ 0.95; meanwhile the parent's own benefit, measured with the proxy
+  present, barely exceeds its L1 weight, so both stay. Judged given the other parents, the
+  proxy's benefit is zero.
 - Warm-up: for the first `mask_warmup_steps` updates the draws come from detached logits and
   the sparsity term is zero, so the networks fit before any edge is judged; the anneal starts
   after it. Judged from the first update, an unfitted network gains nothing from a true parent,
