@@ -90,13 +90,12 @@ def uncontrollable_states(s_to_s: np.ndarray, a_to_s: np.ndarray, core: int) -> 
     carried 0.2% of `large` 1's reward variance before the rule), so neither the FN-VAE nor the
     CI test could find the edge, and a benchmark of structure learning should not ask it to.
     """
-    reached = a_to_s.any(1)
-    while True:
-        grown = reached | (s_to_s[:, reached].any(1))
-        if (grown == reached).all():
-            break
+    reached = np.asarray(a_to_s, dtype=bool).sum(axis=1) > 0
+    while True:  # a child of a reached state is reached
+        grown = reached | (np.asarray(s_to_s, dtype=bool)[:, reached].sum(axis=1) > 0)
+        if np.array_equal(grown, reached):
+            return np.flatnonzero(~reached[:core])
         reached = grown
-    return np.flatnonzero(~reached[:core])
 
 
 class GeneratedFNMDP(SyntheticFNMDP):
