@@ -36,17 +36,31 @@ class StoppedAtOnce(Exception):
         self.exit_code = EXIT_CODES[sig]
 
 
+_SET_UP_SIGNALS: list[signal.Signals] = []
+"""The signals `stop_at_once` received. Library code can swallow the exception a handler raises
+(numpy's lazy attribute import turns it into an AttributeError and carries on, with
+`numpy.matrix` then missing), so training does not start after one (`stop_on_signals`)."""
+
+
 @contextmanager
 def stop_at_once() -> Iterator[None]:
     """Within the block, SIGINT / SIGTERM raise `StoppedAtOnce` (restored after): so that a
-    signal during set-up ends the command with its message, not a traceback or silence."""
+    signal during set-up ends the command with its message, not a traceback or silence, even
+    where the exception was swallowed (see `_SET_UP_SIGNALS`)."""
     def handler(signum: int, frame: FrameType | None) -> None:
+        _SET_UP_SIGNALS.append(signal.Signals(signum))
         raise StoppedAtOnce(signal.Signals(signum), pending=False)
 
+    _SET_UP_SIGNALS.clear()
     previous = {sig: signal.signal(sig, handler) for sig in EXIT_CODES}
     try:
         yield
+    except Exception as error:
+        if _SET_UP_SIGNALS and not isinstance(error, StoppedAtOnce):
+            raise StoppedAtOnce(_SET_UP_SIGNALS[0], pending=False) from error
+        raise
     finally:
+        _SET_UP_SIGNALS.clear()
         for sig, old in previous.items():
             signal.signal(sig, old)
 
@@ -68,6 +82,8 @@ def stop_on_signals() -> Iterator[StopRequest]:
     A second signal raises `StoppedAtOnce`, for a user who does not want to wait for the
     checkpoint.
     """
+    if _SET_UP_SIGNALS:  # its StoppedAtOnce was swallowed on the way
+        raise StoppedAtOnce(_SET_UP_SIGNALS[0], pending=False)
     request = StopRequest()
     previous = {sig: signal.getsignal(sig) for sig in EXIT_CODES}
 

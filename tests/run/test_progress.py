@@ -4,6 +4,7 @@ signalled while they collect random episodes, fit the initial model and evaluate
 from __future__ import annotations
 
 import io
+import os
 import signal
 import subprocess
 import sys
@@ -13,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from pixel_fans.run.checkpoint import checkpoint_paths, load_latest
+from pixel_fans.run.interrupts import StoppedAtOnce, stop_at_once, stop_on_signals
 from pixel_fans.run.progress import PhaseProgress, format_duration
 
 SYMBOLIC = "half_cheetah_wind_aep"
@@ -138,6 +140,28 @@ def test_a_signal_during_set_up_says_so_in_one_line(tmp_path: Path, sig: signal.
     assert "Traceback" not in stderr and len(stderr.strip().splitlines()) == 1, stderr
     assert stderr.startswith(f"pixel_fans.train: {sig.name} "), stderr
     assert "run the same command again" in stderr  # set-up or initialisation: nothing to resume
+
+
+def _swallowed_signal() -> None:
+    """A real SIGTERM whose `StoppedAtOnce` library code catches, as numpy's lazy attribute
+    import did once (it became an AttributeError, and the run went on into training)."""
+    try:
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(1.0)  # the handler runs here
+    except Exception:
+        pass
+
+
+def test_a_set_up_signal_that_library_code_swallowed_still_stops_the_command() -> None:
+    with pytest.raises(StoppedAtOnce, match="SIGTERM during set-up"), stop_at_once():
+        _swallowed_signal()
+        with stop_on_signals():  # training does not start
+            raise AssertionError("training started after a set-up signal")
+    with pytest.raises(StoppedAtOnce, match="SIGTERM during set-up"), stop_at_once():
+        _swallowed_signal()
+        raise AttributeError("module 'numpy' has no attribute 'matrix'")  # what it broke
+    with stop_at_once(), stop_on_signals() as stop:  # a later command starts clean
+        assert not stop
 
 
 def test_a_second_signal_stops_at_once_with_its_own_message(tmp_path: Path) -> None:
