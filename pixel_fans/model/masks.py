@@ -248,7 +248,8 @@ class GraphMasks(nn.Module):
                                           self.config.mask_gradient != "relaxed")
             else:
                 out[key] = self.binary(key)
-        if self.relaxed and self.config.mask_gradient == "leave_one_out":
+        if (self.relaxed and not bool(self.warming_up)  # warm-up draws carry no gradient
+                and self.config.mask_gradient == "leave_one_out"):
             present = {key: self.binary(key) for key in out}  # thresholded: no gradient
             out = leave_one_out(out, present, self.child_groups)
         return out
