@@ -52,13 +52,15 @@ class FNVAEConfig:
     theta_posterior: ThetaPosterior = "segment"
     """`segment`: one θ per change segment, the filtered posterior at its last step (Alg. A2);
     `step`: every step decodes with its own filtered θ."""
-    segment_mates: int = 0
+    segment_mates: int = 16
     """Steps per training window whose rewards and transitions are also decoded with a held θ of
     the window: each is drawn from the change segment of a step of the window picked at random
     (before, inside or after the window) and decoded with that segment's θ. A θ that must
     explain its whole segment cannot be a summary of the window's own rewards.
     Symbolic only (a pixel state is inferred from its history, so a lone step has none; pixel
-    models train without mates); 0 (the paper) decodes the window alone."""
+    models train without mates); 0 (the paper) decodes the window alone. 16: part of the
+    structure recipe (docs/structure.md), θ^r's |r| with its factor 0.85 / 0.82 on generated
+    processes against at most 0.63 / 0.15 without."""
     mate_radius: int = 5
     """Where a segment is one step (continuous change), its mates are the steps within this
     many of it in the same episode, over which θ is taken to move little (as the smoothness
@@ -83,19 +85,22 @@ class FNVAEConfig:
     """Gumbel-sigmoid temperature after `mask_anneal_steps` updates (linear in between)."""
     mask_anneal_steps: int = 5000
     """Updates over which the temperature is annealed (`FNVAE.anneal(step)`), after the warm-up."""
-    mask_warmup_steps: int = 0
+    mask_warmup_steps: int = 800
     """First updates in which the networks fit under fixed dense masks (no logit gradient, no
-    sparsity term) before the graph is learned; 0 (the paper) learns it from the first update."""
+    sparsity term) before the graph is learned; 0 (the paper) learns it from the first update.
+    800 of an 1,800-update initialisation is the structure recipe (docs/structure.md); the
+    presets size it with their initialisation."""
     k_rec: float = 0.8
     """k1: weight of the reconstruction terms (D.4)."""
     k_pred: float = 0.8
     """k2: weight of the one-step prediction terms (D.4)."""
-    k_kl: float = 0.5
-    """k3: weight of the KL terms (D.4)."""
-    k_sparse: float = 0.1
-    """k4: weight of the sparsity term (D.4: 0.1). On the synthetic bench 1.0, with a mask
-    warm-up, recovered the true graph of synthetic_fnmdp where 0.1 left proxy edges
-    (docs/measurements.md); docs/structure.md measures recipes on generated processes."""
+    k_kl: float = 0.05
+    """k3: weight of the KL terms (D.4: 0.5). 0.05 is the structure recipe's: a θ posterior held
+    less tightly to its CF prior follows the factor (docs/structure.md)."""
+    k_sparse: float = 0.5
+    """k4: weight of the sparsity term (D.4: 0.1). 0.5 after the mask warm-up is the structure
+    recipe's, measured over 20 generated processes (docs/structure.md); 0.1 left proxy edges on
+    synthetic_fnmdp (docs/measurements.md)."""
     k_smooth: float = 0.02
     """k5: weight of the smoothness term (D.4)."""
     w_s_s: float = 0.1
@@ -128,8 +133,10 @@ class FNVAEConfig:
     """Fixed std of the Gaussian reward likelihood (normalised units) when not learned."""
     kl_free_nats: float = 0.0
     """Free nats per KL term and step (0 = the paper's plain KL)."""
-    learning_rate: float = 3e-4
-    """Adam learning rate of the networks (D.4's 0.1 is for plain SGD; see docs/paper_map.md)."""
+    learning_rate: float = 1e-3
+    """Adam learning rate of the networks (D.4's 0.1 is for plain SGD; see docs/paper_map.md,
+    departure 2); 1e-3 is the structure recipe's (docs/structure.md), 3e-4 the earlier
+    default."""
     mask_learning_rate: float = 1e-2
     """Adam learning rate of the mask logits, so that pruning takes hundreds of updates."""
     grad_clip_norm: float = 100.0
@@ -163,7 +170,8 @@ class FNVAEConfig:
 
     @classmethod
     def tiny(cls, **overrides: object) -> FNVAEConfig:
-        """Small sizes for tests and CPU smoke runs (same structure, a few thousand weights)."""
+        """Small sizes for tests and CPU smoke runs (same structure, a few thousand weights),
+        the graph learned from the first update (no warm-up; the presets set their own)."""
         small = cls(
             latent_dim=6,
             theta_s_dim=4,
@@ -175,12 +183,29 @@ class FNVAEConfig:
             dynamics_hidden=16,
             decoder_hidden=32,
             mask_anneal_steps=100,
+            mask_warmup_steps=0,
         )
         return replace(small, **overrides)  # type: ignore[arg-type]
 
+    def paper(self) -> FNVAEConfig:
+        """This config with the appendix's own loss weights and mask training in place of the
+        structure recipe (`PAPER_VALUES`; the train flag `--paper-model`)."""
+        return replace(self, **PAPER_VALUES)  # type: ignore[arg-type]
 
-PRESETS: dict[str, FNVAEConfig] = {"paper": FNVAEConfig(), "tiny": FNVAEConfig.tiny()}
-"""Named configurations: `paper` (D.4) and `tiny` (tests)."""
+
+PAPER_VALUES: dict[str, object] = {
+    "k_sparse": 0.1, "k_kl": 0.5, "mask_warmup_steps": 0, "segment_mates": 0,
+    "mask_gradient": "straight_through", "learning_rate": 3e-4,
+}
+"""The values the structure recipe departs from, as the appendix has them: D.4's k4 and k3,
+the graph learned from the first update with straight-through gradients, no segment mates; the
+learning rate is the Adam rate used before the recipe (D.4's 0.1 diverges with Adam, departure
+2). They are also what a saved config without these fields was trained with."""
+
+PRESETS: dict[str, FNVAEConfig] = {"default": FNVAEConfig(), "paper": FNVAEConfig().paper(),
+                                   "tiny": FNVAEConfig.tiny()}
+"""Named configurations: `default` (the structure recipe), `paper` (D.4 as written) and `tiny`
+(tests)."""
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,7 @@ from typing import Any, NoReturn
 import torch
 
 from pixel_fans.run.config import (
+    BUNDLES,
     FLAT_NAMES,
     PRESETS,
     SWITCHES,
@@ -131,6 +132,10 @@ def build_parser(defaults: TrainConfig) -> argparse.ArgumentParser:
     for name, (path, value) in SWITCHES.items():
         switches.add_argument(_option(name), dest=path, action="store_const", const=value,
                               help=f"set {_option(path)[2:]} to {value}")
+    for name, paths in BUNDLES.items():
+        shown = " ".join(f"{_option(path)[2:]}={value}" for path, value in paths.items())
+        switches.add_argument(_option(name), dest=name, action="store_const", const=True,
+                              help=f"set {shown} (flags given beside it win)")
     switches.add_argument("--symbolic", dest="env.pixels", action="store_const", const=False,
                           help="observe the symbolic state (the same as --no-pixels)")
     return parser

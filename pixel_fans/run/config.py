@@ -9,7 +9,10 @@ replaced keep working as aliases (`FLAT_NAMES`, `SWITCHES`).
 Presets give the defaults that depend on the budget; a value given on the command line wins over
 its preset. `paper` follows the appendix (Tables A4-A6 for model initialisation, D.4 for sizes);
 `cpu` is the default without CUDA, sized to finish within an hour on 2 cores (the Sawyer-Peg
-pixel run took 25 min there); `debug` is tiny and is what the tests run.
+pixel run took 25 min there; a symbolic run initialises its model longer, `SYMBOLIC_DEFAULTS`);
+`debug` is tiny and is what the tests run. The FN-VAE's defaults are the structure recipe
+(docs/structure.md); `--paper-model` (`BUNDLES`) puts back the appendix's loss weights and mask
+training.
 
 RUN_DIR/config.json holds every value of the resolved config; `TrainConfig.from_json` reads it
 back, and also the flat config.json of runs saved before the sections existed.
@@ -30,6 +33,7 @@ from typing import Any, Literal
 from pixel_fans.agent import AgentConfig, PolicyConfig, SACConfig
 from pixel_fans.agent.fans import Method
 from pixel_fans.model import FNVAEConfig
+from pixel_fans.model.config import PAPER_VALUES
 
 Device = Literal["auto", "cpu", "cuda"]
 Preset = Literal["debug", "cpu", "paper"]
@@ -197,6 +201,12 @@ FLAT_NAMES: dict[str, str] = {
 }
 """The flags of the flat config, before the sections, and the path each one sets."""
 
+BUNDLES: dict[str, dict[str, Any]] = {
+    "paper_model": {f"model.{name}": value for name, value in PAPER_VALUES.items()},
+}
+"""Switches that set several paths at once (`--paper-model`: the appendix's loss weights and
+mask training in place of the structure recipe); a path given itself wins over its bundle's."""
+
 SWITCHES: dict[str, tuple[str, Any]] = {
     "no_masks": ("model.learn_masks", False),
     "no_sparsity": ("model.k_sparse", 0.0),
@@ -221,6 +231,7 @@ PRESETS: dict[str, dict[str, Any]] = {
               "run.overlap_model_updates": False},
     # Sized from the measured cost of a pixel FN-VAE update at 32 px, batch 16 × 10 (about 2 s,
     # 300 + 500 of them); timed end to end, the Sawyer-Peg pixel run took 25 min on 2 cores.
+    # A symbolic run takes SYMBOLIC_DEFAULTS' initialisation instead.
     "cpu": {"env.image_size": 32, "model.theta_s_dim": 4, "model.theta_r_dim": 4,
             "run.total_steps": 5_000, "run.init_episodes": 20, "run.init_updates": 300,
             "run.start_steps": 1_000, "run.model_every": 10, "run.model_batch": 16,
@@ -230,6 +241,18 @@ PRESETS: dict[str, dict[str, Any]] = {
               "run.model_batch": 32, "run.eval_every": 10_000},
 }
 """Each preset's values over the dataclass defaults, by path (a section name sets it whole)."""
+
+SYMBOLIC_DEFAULTS: dict[str, dict[str, Any]] = {
+    # The structure recipe's 1,800 updates (docs/structure.md) cost about 6 min of one core on a
+    # symbolic model, 1 h on a 32 px pixel one, which keeps the preset's 300.
+    "cpu": {"run.init_updates": 1_800},
+}
+"""Each preset's values for a symbolic run over its own, which are sized for pixels: they
+follow the observation mode (`with_values`)."""
+MODE_FOLLOWING = tuple(sorted({path for values in SYMBOLIC_DEFAULTS.values() for path in values}))
+"""The paths whose value depends on the observation mode."""
+WARMUP_SHARE = 800 / 1_800
+"""The mask warm-up's share of the initialisation's updates in the structure recipe."""
 
 
 TASK_DEFAULTS: dict[str, dict[str, Any]] = {
@@ -247,13 +270,16 @@ def preset_config(preset: str, task: str | None = None) -> TrainConfig:
     """The dataclass defaults with `preset` and the default task's `TASK_DEFAULTS` applied, then
     `task` (its own defaults following it)."""
     config = with_values(TrainConfig(preset=preset),  # type: ignore[arg-type]
-                         {**PRESETS[preset], "model.mask_anneal_steps": None,
-                          **TASK_DEFAULTS.get(EnvConfig.task, {})})
+                         {**PRESETS[preset], "model.mask_warmup_steps": None,
+                          "model.mask_anneal_steps": None, **TASK_DEFAULTS.get(EnvConfig.task, {})})
     return config if task is None else with_values(config, {"env.task": task})
 
 
-def _preset_value(preset: str, path: str) -> Any:
-    """The value `preset` gives `path` (its section's, or the dataclass default)."""
+def _preset_value(preset: str, path: str, pixels: bool = True) -> Any:
+    """The value `preset` gives `path` (its section's, or the dataclass default), for a run
+    observing pixels or (`SYMBOLIC_DEFAULTS`) not."""
+    if not pixels and path in SYMBOLIC_DEFAULTS.get(preset, {}):
+        return SYMBOLIC_DEFAULTS[preset][path]
     values = PRESETS.get(preset, {})
     section, _, leaf = path.partition(".")
     if path in values:
@@ -263,17 +289,38 @@ def _preset_value(preset: str, path: str) -> Any:
     return get_path(TrainConfig(), path)
 
 
-def with_values(config: TrainConfig, values: Mapping[str, Any]) -> TrainConfig:
-    """`config` with the values at `values`' paths (`run.seed`) or flat names (`seed`,
-    `no_masks`) replaced, checked against their types.
+def observes_pixels(env: EnvConfig) -> bool:
+    """Whether `env` observes frames: its `pixels` flag, else its task's mode in the paper (a
+    gym:ID, or a task this version does not know, symbolic; setup reports the unknown task)."""
+    if env.pixels is not None:
+        return env.pixels
+    from pixel_fans.envs.registry import GYM_PREFIX, UnknownTask, get_task  # imports the suites
 
-    `model.mask_anneal_steps` follows the initialisation (the updates after the mask warm-up)
-    wherever those change and it is not given itself; None also asks for it. Where the task
-    changes, each path of `TASK_FOLLOWING` not given itself takes the new task's
-    `TASK_DEFAULTS` value, or else the preset's.
+    if env.task.startswith(GYM_PREFIX):
+        return False
+    try:
+        return get_task(env.task).pixels_default
+    except UnknownTask:
+        return False
+
+
+def with_values(config: TrainConfig, values: Mapping[str, Any]) -> TrainConfig:
+    """`config` with the values at `values`' paths (`run.seed`), flat names (`seed`), switches
+    (`no_masks`) or bundles (`paper_model`) replaced, checked against their types.
+
+    Where the task changes, each path of `TASK_FOLLOWING` not given itself takes the new task's
+    `TASK_DEFAULTS` value, or else the preset's; where the observation mode changes, each path
+    of `MODE_FOLLOWING` the preset's value for that mode. Where the initialisation changes,
+    `model.mask_warmup_steps` follows it (`WARMUP_SHARE` of its updates; a warm-up of 0, the
+    paper's, stays 0) and `model.mask_anneal_steps` the updates after the warm-up, each unless
+    given itself; None asks for either.
     """
     paths: dict[str, Any] = {}
+    bundled: dict[str, Any] = {}
     for name, value in values.items():
+        if name in BUNDLES:
+            bundled.update(BUNDLES[name] if value else {})
+            continue
         if name in SWITCHES:
             path, value = SWITCHES[name] if value else (None, None)
             if path is None:
@@ -281,18 +328,29 @@ def with_values(config: TrainConfig, values: Mapping[str, Any]) -> TrainConfig:
         else:
             path = FLAT_NAMES.get(name, name)
         paths[path] = value
+    paths = {**bundled, **paths}
     task = paths.get("env.task")
     if task is not None and task != config.env.task:
         for path in TASK_FOLLOWING:
             paths.setdefault(path, TASK_DEFAULTS.get(task, {}).get(
                 path, _preset_value(config.preset, path)))
-    anneal = "model.mask_anneal_steps"
-    if paths.get(anneal, 0) is None or (anneal not in paths and {
-            "run.init_updates", "model.mask_warmup_steps", "model"} & set(paths)):
-        paths.pop(anneal, None)
-        config = _replace_paths(config, paths)
-        paths = {anneal: max(config.run.init_updates - config.model.mask_warmup_steps, 1)}
-    return _replace_paths(config, paths)
+    env_paths = {path: value for path, value in paths.items() if path.split(".")[0] == "env"}
+    pixels = observes_pixels(_replace_paths(config, env_paths).env)
+    if pixels != observes_pixels(config.env):
+        for path in MODE_FOLLOWING:
+            paths.setdefault(path, _preset_value(config.preset, path, pixels))
+    warmup, anneal = "model.mask_warmup_steps", "model.mask_anneal_steps"
+    asked = {path for path in (warmup, anneal) if path in paths and paths[path] is None}
+    config = _replace_paths(config, {p: v for p, v in paths.items() if p not in asked})
+    initialisation = {"run.init_updates", "model"} & set(paths)
+    if warmup in asked or (warmup not in paths and initialisation
+                           and config.model.mask_warmup_steps):
+        paths[warmup] = round(WARMUP_SHARE * config.run.init_updates)
+        config = _replace_paths(config, {warmup: paths[warmup]})
+    if anneal in asked or (anneal not in paths and (initialisation or warmup in paths)):
+        config = _replace_paths(config, {anneal: max(
+            config.run.init_updates - config.model.mask_warmup_steps, 1)})
+    return config
 
 
 def _replace_paths(config: TrainConfig, paths: Mapping[str, Any]) -> TrainConfig:
@@ -325,8 +383,8 @@ def from_flat(values: Mapping[str, Any]) -> TrainConfig:
                          "has one θ dimension per true factor, which this version never "
                          "reads; start a new run")
     preset = values.get("preset", "cpu")
-    base = TrainConfig(preset=preset, model=FNVAEConfig.tiny() if preset == "debug"
-                       else FNVAEConfig())
+    model = FNVAEConfig.tiny() if preset == "debug" else FNVAEConfig()
+    base = TrainConfig(preset=preset, model=model.paper())  # the model of that time
     known = {key: value for key, value in values.items()
              if key in FLAT_NAMES or key in ("method",)}
     known.setdefault("input_clip", 0.0)  # saved before the clip existed: trained without
@@ -337,9 +395,12 @@ def from_flat(values: Mapping[str, Any]) -> TrainConfig:
 def _build(cls: type, values: Mapping[str, Any], prefix: str = "") -> Any:
     """`cls` from a JSON object: nested sections built likewise, each value checked against
     its field's type, keys this version does not know skipped, missing ones at their
-    defaults."""
+    defaults; a model section's missing values of `PAPER_VALUES` at those (a config saved
+    before the field existed was trained so)."""
     hints = typing.get_type_hints(cls)
     kwargs: dict[str, Any] = {}
+    if cls is FNVAEConfig:
+        kwargs.update({name: value for name, value in PAPER_VALUES.items() if name not in values})
     for item in dataclasses.fields(cls):
         if item.name not in values:
             continue

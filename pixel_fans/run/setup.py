@@ -32,7 +32,14 @@ from pixel_fans.envs.registry import (
 from pixel_fans.envs.rendering import RenderingUnavailable, probe_offscreen
 from pixel_fans.envs.spec import EnvSpec
 from pixel_fans.run.checkpoint import checkpoint_paths
-from pixel_fans.run.config import TrainConfig, flag, get_path, leaf_fields, with_values
+from pixel_fans.run.config import (
+    TrainConfig,
+    flag,
+    get_path,
+    leaf_fields,
+    observes_pixels,
+    with_values,
+)
 from pixel_fans.run.folder import FolderRefused, check_contained, check_fresh
 from pixel_fans.run.lock import RunFolderBusy, check_not_busy
 from pixel_fans.run.tensorboard import TensorBoardUnavailable
@@ -55,13 +62,12 @@ def resolve_device(name: str) -> torch.device:
 
 def resolve_pixels(config: TrainConfig) -> bool:
     """The observation mode: the flag, else the task's paper default (gym: tasks: symbolic)."""
-    if config.env.task.startswith(GYM_PREFIX):
-        return bool(config.env.pixels)
-    try:
-        entry = get_task(config.env.task)
-    except UnknownTask as error:
-        raise UsageError(str(error)) from error
-    return entry.pixels_default if config.env.pixels is None else config.env.pixels
+    if not config.env.task.startswith(GYM_PREFIX):
+        try:
+            get_task(config.env.task)
+        except UnknownTask as error:
+            raise UsageError(str(error)) from error
+    return observes_pixels(config.env)
 
 
 def make_run_env(config: TrainConfig, role: str) -> tuple[gym.Env, EnvSpec]:

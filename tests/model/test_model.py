@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import pytest
 import torch
 from fnvae_helpers import make_batch, make_model, make_spec
 
 from pixel_fans.model import FNVAE, FNVAEConfig
+from pixel_fans.model.config import PAPER_VALUES
 from pixel_fans.model.losses import smoothness
 from pixel_fans.model.objective import fnvae_loss
 
@@ -69,7 +71,7 @@ def test_every_term_is_finite_and_reaches_its_own_parameters(pixels: bool) -> No
 
 @pytest.mark.parametrize("pixels", [False, True])
 def test_total_is_the_d4_weighted_sum(pixels: bool) -> None:
-    model = make_model(pixels)
+    model = make_model(pixels, **PAPER_VALUES)  # D.4's k3, k4 (the defaults' are the recipe's)
     out = fnvae_loss(model, make_batch(pixels))
     t = out.terms
     obs = ("rec_obs", "pred_obs") if pixels else ("rec_dyn", "pred_dyn")
@@ -225,10 +227,16 @@ def test_bad_batches_say_what_to_fix() -> None:
         fnvae_loss(model, {**batch, "is_first": batch["is_first"].int()})
 
 
-def test_config_defaults_are_the_appendix_values() -> None:
+def test_config_defaults_are_the_appendix_values_but_the_structure_recipes() -> None:
     cfg = FNVAEConfig()
-    ks = (cfg.k_rec, cfg.k_pred, cfg.k_kl, cfg.k_sparse, cfg.k_smooth)
+    paper = cfg.paper()  # the recipe's departures put back (docs/paper_map.md, departure 13)
+    ks = (paper.k_rec, paper.k_pred, paper.k_kl, paper.k_sparse, paper.k_smooth)
     assert ks == (0.8, 0.8, 0.5, 0.1, 0.02)
+    assert (paper.mask_warmup_steps, paper.segment_mates, paper.mask_gradient) == (
+        0, 0, "straight_through")
+    assert (cfg.k_kl, cfg.k_sparse, cfg.mask_warmup_steps, cfg.segment_mates,
+            cfg.mask_gradient, cfg.learning_rate) == (0.05, 0.5, 800, 16, "leave_one_out", 1e-3)
+    assert replace(paper, **{name: getattr(cfg, name) for name in PAPER_VALUES}) == cfg
     weights = (cfg.w_s_s, cfg.w_a_s, cfg.w_theta_s_s, cfg.w_s_r, cfg.w_a_r,
                cfg.w_theta_s_theta_s, cfg.w_theta_r_theta_r, cfg.w_s_o)
     assert all(w == 0.1 for w in weights)
@@ -237,7 +245,6 @@ def test_config_defaults_are_the_appendix_values() -> None:
     assert cfg.cnn_filters == (32, 64, 128, 256, 256) and cfg.cnn_kernels == (5, 3, 3, 3, 4)
     with pytest.raises(ValueError, match="smoothness"):
         FNVAEConfig(smoothness="wiggly")
-    assert cfg.segment_mates == 0  # not in the appendix: off unless asked for
     with pytest.raises(ValueError, match="segment_mates and mate_radius must be >= 0"):
         FNVAEConfig(segment_mates=-1)
     model = FNVAE(make_spec(True), FNVAEConfig(latent_dim=40))
@@ -258,7 +265,7 @@ def test_repr_lists_parts_and_parameter_counts() -> None:
 def test_param_groups_give_masks_their_own_learning_rate() -> None:
     model = make_model(False)
     groups = model.param_groups()
-    assert [g["lr"] for g in groups] == [3e-4, 1e-2]
+    assert [g["lr"] for g in groups] == [model.config.learning_rate, 1e-2]
     counted = sum(p.numel() for g in groups for p in g["params"])  # type: ignore[attr-defined]
     assert counted == sum(p.numel() for p in model.parameters())
 

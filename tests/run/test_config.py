@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -12,12 +13,16 @@ from run_helpers import metrics
 
 from pixel_fans.agent.sac import SACConfig
 from pixel_fans.model import FNVAEConfig
+from pixel_fans.model.config import PAPER_VALUES
 from pixel_fans.run.cli import parse_config
 from pixel_fans.run.config import (
+    BUNDLES,
     FLAT_NAMES,
     NOT_HASHED,
     SWITCHES,
+    SYMBOLIC_DEFAULTS,
     TASK_DEFAULTS,
+    WARMUP_SHARE,
     TrainConfig,
     config_hash,
     get_path,
@@ -83,12 +88,54 @@ def test_switches_and_booleans_set_their_paths() -> None:
         == (8, 8, 16, 16, 32)
 
 
-def test_the_mask_anneal_follows_the_initialisation_unless_given() -> None:
-    assert preset_config("cpu").model.mask_anneal_steps == preset_config("cpu").run.init_updates
+def test_the_mask_warmup_and_anneal_follow_the_initialisation_unless_given() -> None:
+    cpu = preset_config("cpu")
+    assert cpu.model.mask_warmup_steps == round(WARMUP_SHARE * cpu.run.init_updates) > 0
+    assert cpu.model.mask_anneal_steps == cpu.run.init_updates - cpu.model.mask_warmup_steps
+    followed = parse_config(["--init-updates", "900"]).model
+    assert (followed.mask_warmup_steps, followed.mask_anneal_steps) == (400, 500)
     assert parse_config(["--init-updates", "50", "--mask-warmup-updates", "10"]) \
         .model.mask_anneal_steps == 40
-    assert parse_config(["--init-updates", "50", "--model.mask-anneal-steps", "7"]) \
-        .model.mask_anneal_steps == 7
+    given = parse_config(["--init-updates", "50", "--model.mask-anneal-steps", "7"]).model
+    assert (given.mask_warmup_steps, given.mask_anneal_steps) == (22, 7)
+    # a warm-up of 0 (the paper's) stays off when the initialisation changes
+    off = with_values(parse_config(["--mask-warmup-updates", "0"]), {"init_updates": 90})
+    assert (off.model.mask_warmup_steps, off.model.mask_anneal_steps) == (0, 90)
+
+
+def test_a_symbolic_run_takes_the_presets_symbolic_initialisation() -> None:
+    symbolic = SYMBOLIC_DEFAULTS["cpu"]["run.init_updates"]
+    pixels = preset_config("cpu").run.init_updates  # sawyer_peg, the default task, on pixels
+    assert symbolic > pixels
+    assert preset_config("cpu", "half_cheetah_wind_aep").run.init_updates == symbolic
+    assert parse_config(["--task", "half_cheetah_wind_aep"]).run.init_updates == symbolic
+    assert parse_config(["--symbolic"]).run.init_updates == symbolic
+    assert parse_config(["--task", "gym:Pendulum-v1"]).run.init_updates == symbolic
+    back = parse_config(["--task", "half_cheetah_wind_aep", "--pixels"])
+    assert back.run.init_updates == pixels
+    assert back.model.mask_warmup_steps == round(WARMUP_SHARE * pixels)
+    assert parse_config(["--symbolic", "--init-updates", "40"]).run.init_updates == 40
+    assert parse_config(["--preset", "paper", "--symbolic"]).run.init_updates == \
+        preset_config("paper").run.init_updates  # a preset without symbolic values
+
+
+def test_paper_model_puts_back_the_appendix_values_and_flags_beside_it_win() -> None:
+    default = parse_config(["--task", "half_cheetah_wind_aep"]).model
+    paper = parse_config(["--task", "half_cheetah_wind_aep", "--paper-model"]).model
+    for name, value in PAPER_VALUES.items():
+        assert getattr(paper, name) == value != getattr(default, name), name
+    assert paper.mask_anneal_steps == SYMBOLIC_DEFAULTS["cpu"]["run.init_updates"]
+    mixed = parse_config(["--paper-model", "--model.k-kl", "0.2"]).model
+    assert (mixed.k_kl, mixed.k_sparse) == (0.2, PAPER_VALUES["k_sparse"])
+    assert paper == replace(default, **PAPER_VALUES, mask_anneal_steps=paper.mask_anneal_steps)
+
+
+def test_a_saved_model_section_without_the_recipes_fields_reads_as_trained() -> None:
+    saved = json.loads(preset_config("cpu", "half_cheetah_wind_aep").to_json())
+    for name in ("segment_mates", "mask_gradient"):
+        del saved["model"][name]
+    model = TrainConfig.from_json(json.dumps(saved)).model
+    assert (model.segment_mates, model.mask_gradient) == (0, "straight_through")
 
 
 def test_a_tasks_defaults_sit_between_the_preset_and_the_flags(tmp_path: Path) -> None:
@@ -116,7 +163,8 @@ def test_a_tasks_defaults_sit_between_the_preset_and_the_flags(tmp_path: Path) -
 
 def test_a_flat_config_file_reads_as_it_was_trained() -> None:
     """config.json as runs wrote it before the sections: the flat names, the model from the
-    preset's base (tiny for debug) with the flat values and ablation switches over it."""
+    preset's base (tiny for debug) with the model values of that time (`PAPER_VALUES`) and the
+    flat values and ablation switches over it."""
     flat = {"task": "half_cheetah_wind_aep", "pixels": False, "method": "fans",
             "preset": "debug", "seed": 2, "total_steps": 120, "init_updates": 3,
             "latent_dim": 8, "theta_s_dim": 4, "theta_r_dim": 4, "sparsity_weight": 1.0,
@@ -125,8 +173,8 @@ def test_a_flat_config_file_reads_as_it_was_trained() -> None:
             "critic_grad_clip": 10.0, "input_clip": 10.0, "mixed_theta": False,
             "run_dir": "runs/old", "gone_field": 1}
     config = TrainConfig.from_json(json.dumps(flat))
-    assert config.model == FNVAEConfig.tiny(latent_dim=8, k_sparse=1.0, k_smooth=0.0,
-                                            mask_warmup_steps=1, mask_anneal_steps=2)
+    assert config.model == replace(FNVAEConfig.tiny(latent_dim=8).paper(), k_sparse=1.0,
+                                   k_smooth=0.0, mask_warmup_steps=1, mask_anneal_steps=2)
     assert (config.sac.batch_size, config.sac.critic_grad_clip) == (32, 10.0)
     assert (config.policy.compact, config.run.rerun, config.run.seed) == (False, False, 2)
     assert config.env.task == "half_cheetah_wind_aep" and config.run.run_dir == "runs/old"
@@ -139,6 +187,8 @@ def test_every_flat_name_and_switch_reaches_a_path() -> None:
         assert path in leaf_fields(), name
     for name, (path, _) in SWITCHES.items():
         assert path in leaf_fields(), name
+    for name, paths in BUNDLES.items():
+        assert set(paths) <= set(leaf_fields()), name
 
 
 @pytest.mark.parametrize(("argv", "expected"), [

@@ -159,8 +159,14 @@ def test_a_result_is_done_only_for_its_own_config(tmp_path: Path) -> None:
     # a result saved before a config field existed ran that field's default: still done
     saved = out / "half_cheetah_wind_aep-sac-s0" / "config.json"
     older = json.loads(saved.read_text())
-    del older["model"]["segment_mates"]
+    del older["model"]["mate_radius"]
     saved.write_text(json.dumps(older))
     assert is_done(planned())
+    with pytest.raises(SweepError, match=r"differs in model\.mate_radius"):
+        is_done(planned("--model.mate-radius", "4"))
+    # ... but one the structure recipe changed ran the value of before it (PAPER_VALUES)
+    del older["model"]["segment_mates"]
+    saved.write_text(json.dumps(older))
+    assert is_done(planned("--model.segment-mates", "0"))
     with pytest.raises(SweepError, match=r"differs in model\.segment_mates"):
-        is_done(planned("--model.segment-mates", "4"))
+        is_done(planned())
