@@ -58,8 +58,12 @@ def main(argv: list[str] | None = None) -> str:
     flags = ["--env-module", args.env_module, "--task", args.task, "--run-dir", str(run_dir),
              *args.train]
     steps = parse_config(flags).run.total_steps
+    try:
+        truth = true_graph(args.env_module, args.task)
+    except (ImportError, gym.error.Error, AttributeError) as error:
+        parser.error(f"{args.task} from --env-module {args.env_module}: {error}; the benchmark "
+                     "needs a registered env with a true_graph() in graph.json's layout")
     train_run(run_dir, flags, steps, run_dir.parent / f"{run_dir.name}.log")
-    truth = true_graph(args.env_module, args.task)
     f1 = score(run_dir, truth)
     learned = LearnedGraph.load(run_dir / "graph.json")
     exact = learned.s_min_indices == reward_ancestors(truth["s->s"], truth["s->r"])

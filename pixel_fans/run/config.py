@@ -243,8 +243,9 @@ PRESETS: dict[str, dict[str, Any]] = {
 """Each preset's values over the dataclass defaults, by path (a section name sets it whole)."""
 
 SYMBOLIC_DEFAULTS: dict[str, dict[str, Any]] = {
-    # The structure recipe's 1,800 updates (docs/structure.md) cost about 6 min of one core on a
-    # symbolic model, 1 h on a 32 px pixel one, which keeps the preset's 300.
+    # The structure recipe's 1,800 updates (docs/structure.md) took 8 min on one core of a
+    # symbolic half_cheetah model (two runs side by side); a 32 px pixel model would take 1 h, so
+    # it keeps the preset's 300.
     "cpu": {"run.init_updates": 1_800},
 }
 """Each preset's values for a symbolic run over its own, which are sized for pixels: they
