@@ -88,7 +88,7 @@ class FNVAEConfig:
     mask_warmup_steps: int = 800
     """First updates in which the networks fit under fixed dense masks (no logit gradient, no
     sparsity term) before the graph is learned; 0 (the paper) learns it from the first update.
-    800 of an 1,800-update initialisation is the structure recipe (docs/structure.md); the
+    800 of a 1,800-update initialisation is the structure recipe (docs/structure.md); the
     presets size it with their initialisation."""
     k_rec: float = 0.8
     """k1: weight of the reconstruction terms (D.4)."""
