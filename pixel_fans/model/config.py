@@ -78,7 +78,13 @@ class FNVAEConfig:
     processes, s→s higher on all six and C^{θs→s} on four, docs/structure.md),
     `straight_through` (the same without the leave-one-out selection: the paper's masks),
     `contrast` (hard draws; each edge's gradient is the loss with it drawn minus without, over
-    the batch's steps) or `relaxed` (soft draws)."""
+    the batch's steps) or `relaxed` (soft draws). The reward masks take
+    `reward_mask_gradient`."""
+    reward_mask_gradient: MaskGradient = "contrast"
+    """How the logits of c^{s→r} and c^{a→r} learn (the choices of `mask_gradient`). `contrast`
+    with w4 = w5 = 0.3 is the structure recipe's: under `leave_one_out` c^{s→r} keeps a state
+    that predicts a reward parent in place of it (F1 0.00 on a generated process and on
+    `examples/factored_process.py`, 1.00 with contrast; docs/structure.md)."""
     mask_tau_start: float = 1.0
     """Gumbel-sigmoid temperature at update 0."""
     mask_tau_end: float = 0.2
@@ -109,10 +115,12 @@ class FNVAEConfig:
     """w2: L1 weight of C^{a→s} (D.4)."""
     w_theta_s_s: float = 0.1
     """w3: L1 weight of C^{θs→s} (D.4)."""
-    w_s_r: float = 0.1
-    """w4: L1 weight of c^{s→r} (D.4)."""
-    w_a_r: float = 0.1
-    """w5: L1 weight of c^{a→r} (D.4)."""
+    w_s_r: float = 0.3
+    """w4: L1 weight of c^{s→r} (D.4: 0.1). 0.3 with the contrast gradient is the structure
+    recipe's: at 0.1 a weak proxy's measured benefit still exceeds its weight
+    (docs/structure.md)."""
+    w_a_r: float = 0.3
+    """w5: L1 weight of c^{a→r} (D.4: 0.1), as w4."""
     w_theta_s_theta_s: float = 0.1
     """w6: L1 weight of C^{θs→θs} (D.4)."""
     w_theta_r_theta_r: float = 0.1
@@ -151,10 +159,11 @@ class FNVAEConfig:
             )
         if len(self.cnn_filters) != len(self.cnn_kernels):
             raise ValueError("cnn_filters and cnn_kernels must have the same length")
-        if self.mask_gradient not in MASK_GRADIENTS:
-            raise ValueError(
-                f"mask_gradient must be one of {MASK_GRADIENTS}, got {self.mask_gradient}"
-            )
+        for name in ("mask_gradient", "reward_mask_gradient"):
+            if getattr(self, name) not in MASK_GRADIENTS:
+                raise ValueError(
+                    f"{name} must be one of {MASK_GRADIENTS}, got {getattr(self, name)}"
+                )
         if not 0.0 < self.mask_threshold < 1.0:
             raise ValueError(f"mask_threshold must lie in (0, 1), got {self.mask_threshold}")
         if self.mask_warmup_steps < 0 or self.mask_anneal_steps < 0:
@@ -195,12 +204,14 @@ class FNVAEConfig:
 
 PAPER_VALUES: dict[str, object] = {
     "k_sparse": 0.1, "k_kl": 0.5, "mask_warmup_steps": 0, "segment_mates": 0,
-    "mask_gradient": "straight_through", "learning_rate": 3e-4,
+    "mask_gradient": "straight_through", "reward_mask_gradient": "straight_through",
+    "w_s_r": 0.1, "w_a_r": 0.1, "learning_rate": 3e-4,
 }
 """The values the structure recipe departs from, as the appendix has them: D.4's k4 and k3,
 the graph learned from the first update with straight-through gradients, no segment mates; the
 learning rate is the Adam rate used before the recipe (D.4's 0.1 diverges with Adam, departure
-2). They are also what a saved config without these fields was trained with."""
+2). They are also what a saved config without these fields was trained with (but one without
+`reward_mask_gradient` trained its reward masks by its `mask_gradient`)."""
 
 PRESETS: dict[str, FNVAEConfig] = {"default": FNVAEConfig(), "paper": FNVAEConfig().paper(),
                                    "tiny": FNVAEConfig.tiny()}

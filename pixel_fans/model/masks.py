@@ -32,6 +32,13 @@ columns their possible parents, the layout of graph.json. Its edge probability i
   parent's logit sits near σ 0.95; meanwhile the parent's own benefit, measured with the proxy
   present, barely exceeds its L1 weight, so both stay. Judged given the other parents, the
   proxy's benefit is zero.
+- Per group: the reward masks c^{s→r}, c^{a→r} learn by `reward_mask_gradient` (default
+  `contrast`, with their L1 weights w4 = w5 = 0.3), the others by `mask_gradient` (default
+  `leave_one_out`). On the reward, leave-one-out still kept a state that predicts a reward
+  parent in place of the parent (c^{s→r} F1 0.00 on a generated process and on
+  `examples/factored_process.py`): the networks fit the proxy, so the parent's straight-through
+  gradient is ≈ 0 and the L1 term prunes it. Contrast measures each edge's benefit directly and
+  recovered both (1.00); on the dynamics masks it left them dense (docs/structure.md).
 - Warm-up: for the first `mask_warmup_steps` updates the draws come from detached logits and
   the sparsity term is zero, so the networks fit before any edge is judged; the anneal starts
   after it. Judged from the first update, an unfitted network gains nothing from a true parent,
@@ -58,6 +65,9 @@ import torch
 from torch import nn
 
 from pixel_fans.model.config import FNVAEConfig, ModelDims
+
+REWARD_MASKS = ("s_to_r", "a_to_r")
+"""The keys of c^{s→r} and c^{a→r}, which learn by `FNVAEConfig.reward_mask_gradient`."""
 
 
 @dataclass(frozen=True)
@@ -200,7 +210,12 @@ class GraphMasks(nn.Module):
         children: dict[tuple[str, ...], list[str]] = {}
         for key, spec in self.specs.items():
             children.setdefault(spec.rows, []).append(key)
-        self.child_groups = list(children.values())
+        self.gradient = {key: config.reward_mask_gradient if key in REWARD_MASKS
+                         else config.mask_gradient for key in self.specs}
+        """How each mask's logits learn: `reward_mask_gradient` for c^{s→r}, c^{a→r}, else
+        `mask_gradient`."""
+        self.child_groups = [keys for keys in children.values()
+                             if all(self.gradient[key] == "leave_one_out" for key in keys)]
         """Keys of the masks whose rows are the same children, for `leave_one_out`."""
 
     def anneal(self, step: int) -> float:
@@ -241,24 +256,22 @@ class GraphMasks(nn.Module):
             if not self.config.learn_masks:
                 out[key] = torch.ones_like(logits)
             elif self.relaxed:
-                detached = bool(self.warming_up) or self.config.mask_gradient == "contrast"
+                detached = bool(self.warming_up) or self.gradient[key] == "contrast"
                 logits = logits.detach() if detached else logits
                 out[key] = gumbel_sigmoid(logits.expand(*shape, *logits.shape),
                                           float(self.temperature),
-                                          self.config.mask_gradient != "relaxed")
+                                          self.gradient[key] != "relaxed")
             else:
                 out[key] = self.binary(key)
-        if (self.relaxed and not bool(self.warming_up)  # warm-up draws carry no gradient
-                and self.config.mask_gradient == "leave_one_out"):
+        if self.relaxed and not bool(self.warming_up):  # warm-up draws carry no gradient
             present = {key: self.binary(key) for key in out}  # thresholded: no gradient
-            out = leave_one_out(out, present, self.child_groups)
+            out.update(leave_one_out(out, present, self.child_groups))
         return out
 
-    @property
-    def contrasting(self) -> bool:
-        """Whether this forward pass's logits learn by `contrast_surrogate`."""
+    def contrasting(self, key: str) -> bool:
+        """Whether this forward pass's logits of mask `key` learn by `contrast_surrogate`."""
         return (self.relaxed and not bool(self.warming_up)
-                and self.config.mask_gradient == "contrast")
+                and self.gradient[key] == "contrast")
 
     def contrast_surrogate(
         self, key: str, loss: torch.Tensor, draws: torch.Tensor, valid: torch.Tensor,
@@ -289,7 +302,7 @@ class GraphMasks(nn.Module):
             return total
         for key, spec in self.specs.items():
             probs = self.probs(key)
-            if self.contrasting:  # the gradient with respect to p, like the contrast's
+            if self.contrasting(key):  # the gradient with respect to p, like the contrast's
                 logits = self.logits[key]
                 probs = probs.detach() + (logits - logits.detach())
             total = total + spec.weight * probs.sum()

@@ -13,9 +13,10 @@ Symbolic mode (Eq. A3–A7): the observation terms are the state terms, `rec_dyn
 s_{t-1}, a_{t-1}, θ^s; C) and `pred_dyn` −log p_α2(s_{t+1} | s_t, a_t, θ^s); there is no `kl_s`.
 Both: `rec_rw` −log p_β1(r_t | s_t, a_t, θ^r; c), `pred_rw` −log p_β2(r_{t+1} | s_t, a_t, a_{t+1},
 θ^r), `kl_theta_s`, `kl_theta_r` (Eq. A5/A11), `sparse` (Eq. A6/A12), `smooth` (Eq. A7/A13, or
-the MA / EMA variants of C.5). With `mask_gradient = "contrast"`, `mask_contrast` (value 0)
-carries the masks' gradient from the rec and KL terms that read them (`GraphMasks.
-contrast_surrogate`), already weighted.
+the MA / EMA variants of C.5). For the masks that learn by the contrast gradient (by default
+c^{s→r} and c^{a→r}, `FNVAEConfig.reward_mask_gradient`), `mask_contrast` (value 0) carries
+their gradient from the rec and KL terms that read them (`GraphMasks.contrast_surrogate`),
+already weighted.
 
 Scales: likelihood terms sum over the dimensions of one step (pixels: k·H·W·3 values) and average
 over the steps they apply to (the reward terms skip an episode's final row, whose action and
@@ -64,14 +65,15 @@ def compute_terms(
     has_next[:, :-1] = ~is_first[:, 1:]
     acted = valid_actions(batch)  # an episode's final row holds padding, not an action
     terms: dict[str, torch.Tensor] = {}
-    contrast = model.masks.contrasting
     surrogates: list[torch.Tensor] = []
     steps = float(is_first.numel())
 
     def judge(keys: tuple[str, ...], loss: torch.Tensor, valid: torch.Tensor, weight: float,
               averaged_over_valid: bool = True) -> None:
-        """The contrast gradient of `keys` from a per-child, per-step loss `(B, T, rows)`."""
-        if contrast:
+        """The contrast gradient of those of `keys` that learn by it, from a per-child,
+        per-step loss `(B, T, rows)`."""
+        keys = tuple(key for key in keys if model.masks.contrasting(key))
+        if keys:
             share = 1.0 if averaged_over_valid else valid.sum().item() / steps
             surrogates.extend(model.masks.contrast_surrogate(key, loss, masks[key], valid,
                                                              weight * share) for key in keys)

@@ -243,10 +243,12 @@ PRESETS: dict[str, dict[str, Any]] = {
 """Each preset's values over the dataclass defaults, by path (a section name sets it whole)."""
 
 SYMBOLIC_DEFAULTS: dict[str, dict[str, Any]] = {
-    # The structure recipe's 1,800 updates (docs/structure.md) took 8 min on one core of a
-    # symbolic half_cheetah model (two runs side by side); a 32 px pixel model would take 1 h, so
-    # it keeps the preset's 300.
-    "cpu": {"run.init_updates": 1_800},
+    # The structure recipe's 100 random episodes and 1,800 updates of batch 32
+    # (docs/structure.md): θ^s→s F1 1.00 on examples/factored_process.py against 0.67 with 20
+    # episodes and batch 16. 1,800 updates of batch 16 took 8 min on one core of a symbolic
+    # half_cheetah model (two runs side by side); a 32 px pixel model would take 1 h, so it
+    # keeps the preset's 300.
+    "cpu": {"run.init_updates": 1_800, "run.init_episodes": 100, "run.model_batch": 32},
 }
 """Each preset's values for a symbolic run over its own, which are sized for pixels: they
 follow the observation mode (`with_values`)."""
@@ -389,6 +391,8 @@ def from_flat(values: Mapping[str, Any]) -> TrainConfig:
     known = {key: value for key, value in values.items()
              if key in FLAT_NAMES or key in ("method",)}
     known.setdefault("input_clip", 0.0)  # saved before the clip existed: trained without
+    if "mask_gradient" in known:  # one gradient for every mask then
+        known["model.reward_mask_gradient"] = known["mask_gradient"]
     switches = {key: values[key] for key in SWITCHES if values.get(key)}
     return with_values(base, {**known, **switches, "model.mask_anneal_steps": None})
 
@@ -397,7 +401,8 @@ def _build(cls: type, values: Mapping[str, Any], prefix: str = "") -> Any:
     """`cls` from a JSON object: nested sections built likewise, each value checked against
     its field's type, keys this version does not know skipped, missing ones at their
     defaults; a model section's missing values of `PAPER_VALUES` at those (a config saved
-    before the field existed was trained so)."""
+    before the field existed was trained so), a missing `reward_mask_gradient` at its
+    `mask_gradient`."""
     hints = typing.get_type_hints(cls)
     kwargs: dict[str, Any] = {}
     if cls is FNVAEConfig:
@@ -412,6 +417,8 @@ def _build(cls: type, values: Mapping[str, Any], prefix: str = "") -> Any:
             kwargs[item.name] = _build(kind, value, f"{path}.")  # type: ignore[arg-type]
         else:
             kwargs[item.name] = checked_value(path, value, kind)
+    if cls is FNVAEConfig and "reward_mask_gradient" not in values:
+        kwargs["reward_mask_gradient"] = kwargs["mask_gradient"]  # one gradient for all, then
     return cls(**kwargs)
 
 

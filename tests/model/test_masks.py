@@ -258,6 +258,49 @@ def test_contrast_mode_draws_hard_masks_without_gradient_and_learns_through_the_
     assert "mask_contrast" not in fnvae_loss(model, make_batch(pixels)).terms
 
 
+@pytest.mark.parametrize("pixels", [False, True])
+def test_the_reward_masks_learn_by_contrast_and_the_others_by_leave_one_out_by_default(
+    pixels: bool,
+) -> None:
+    # the defaults' gradients (tiny() keeps them); edges at σ 0.5, so that a contrast mask's
+    # draws differ within the batch
+    model = make_model(pixels, mask_init_logit=0.0)
+    assert (model.config.mask_gradient, model.config.reward_mask_gradient) == (
+        "leave_one_out", "contrast")
+    model.train()
+    sample = model.masks.sample((2, 3))
+    assert not sample["s_to_r"].requires_grad and not sample["a_to_r"].requires_grad
+    assert sample["s_to_s"].requires_grad and sample["theta_s_to_s"].requires_grad
+    assert [model.masks.contrasting(key) for key in ("s_to_r", "a_to_r", "s_to_s")] == [
+        True, True, False]
+    out = fnvae_loss(model, make_batch(pixels))
+    out.total.backward()
+    logits = model.masks.logits
+    for key in logits:
+        assert logits[key].grad is not None and logits[key].grad.abs().sum() > 0, key
+    # the L1 term's logit gradient: w_i (∂/∂p) on a contrast mask, w_i·σ'(l) on the others
+    for key in logits:
+        logits[key].grad = None
+    model.masks.sparsity().backward()
+    slope = torch.sigmoid(torch.tensor(model.config.mask_init_logit))
+    slope = (slope * (1 - slope)).item()
+    assert torch.allclose(logits["s_to_r"].grad, torch.full_like(logits["s_to_r"],
+                                                                 model.config.w_s_r))
+    assert torch.allclose(logits["s_to_s"].grad, torch.full_like(logits["s_to_s"],
+                                                                 model.config.w_s_s * slope))
+
+
+def test_one_gradient_for_every_mask_when_the_reward_masks_are_given_the_same() -> None:
+    model = make_model(False, reward_mask_gradient="leave_one_out")
+    model.train()
+    assert not any(model.masks.contrasting(key) for key in model.masks.logits)
+    reward_groups = [tuple(keys) for keys in model.masks.child_groups if "s_to_r" in keys]
+    assert reward_groups == [("s_to_r", "a_to_r")]  # judged given each other
+    assert "mask_contrast" not in fnvae_loss(model, make_batch(False)).terms
+    with pytest.raises(ValueError, match="reward_mask_gradient"):
+        make_model(False, reward_mask_gradient="gumbel")
+
+
 def test_leave_one_out_judges_each_edge_only_where_the_childs_other_parents_were_drawn() -> None:
     model = make_model(False, mask_gradient="leave_one_out")
     model.train()

@@ -23,8 +23,9 @@ OWNERS = {
     "rec_dyn": ["dynamics.", "masks.logits.s_to_s", "masks.logits.a_to_s",
                 "masks.logits.theta_s_to_s", "change_factors.inference.s."],
     "pred_dyn": ["obs_predictor.", "change_factors.inference.s."],
-    "rec_rw": ["reward_decoder.", "masks.logits.s_to_r", "masks.logits.a_to_r",
-               "change_factors.inference.r."],
+    "rec_rw": ["reward_decoder.", "change_factors.inference.r."],
+    # the reward masks learn by contrast (`reward_mask_gradient`): the rec_rw gap, w/ and w/o
+    "mask_contrast": ["masks.logits.s_to_r", "masks.logits.a_to_r"],
     "pred_rw": ["reward_predictor.", "change_factors.inference.r."],
     "kl_theta_s": ["change_factors.inference.s.", "change_factors.dynamics_s.",
                    "masks.logits.theta_s_to_theta_s"],
@@ -36,13 +37,14 @@ OWNERS = {
 # ...and must not reach these (a term that moved them would break Alg. A1's split of updates).
 NOT_OWNERS = {
     "pred_obs": ["masks."], "pred_dyn": ["masks.", "dynamics."], "pred_rw": ["masks."],
-    "rec_rw": ["dynamics.", "obs_predictor."], "sparse": ["dynamics.", "decoder."],
+    "rec_rw": ["dynamics.", "obs_predictor.", "masks."], "sparse": ["dynamics.", "decoder."],
+    "mask_contrast": ["masks.logits.s_to_s", "reward_decoder.", "dynamics."],
     "kl_theta_s": ["reward_decoder."], "kl_theta_r": ["dynamics."],
 }
 PIXEL_TERMS = {"rec_obs", "pred_obs", "kl_s", "rec_rw", "pred_rw", "kl_theta_s", "kl_theta_r",
-               "sparse", "smooth"}
+               "sparse", "smooth", "mask_contrast"}
 SYMBOLIC_TERMS = {"rec_dyn", "pred_dyn", "rec_rw", "pred_rw", "kl_theta_s", "kl_theta_r",
-                  "sparse", "smooth"}
+                  "sparse", "smooth", "mask_contrast"}
 
 
 def _grad_norms(model: FNVAE, prefix: str) -> float:
@@ -53,7 +55,8 @@ def _grad_norms(model: FNVAE, prefix: str) -> float:
 
 @pytest.mark.parametrize("pixels", [False, True])
 def test_every_term_is_finite_and_reaches_its_own_parameters(pixels: bool) -> None:
-    model = make_model(pixels)
+    # edges at σ 0.5: a contrast mask learns only where its draws differ within the batch
+    model = make_model(pixels, mask_init_logit=0.0)
     batch = make_batch(pixels)
     names = set(fnvae_loss(model, batch).terms)
     assert names == (PIXEL_TERMS if pixels else SYMBOLIC_TERMS)
@@ -84,8 +87,9 @@ def test_total_is_the_d4_weighted_sum(pixels: bool) -> None:
 def test_sparsity_is_the_weighted_l1_of_the_edge_probabilities() -> None:
     model = make_model(pixels=True)
     d, m, p, q = 6, 2, 4, 4  # the tiny config's latent and θ sizes
-    entries = d * d + d * m + d * p + d + m + p * p + q * q + d
-    expected = 0.1 * entries / (1 + math.exp(-3.0))
+    entries = d * d + d * m + d * p + p * p + q * q + d
+    reward_entries = d + m  # c^{s→r}, c^{a→r}: w4 = w5 = 0.3 (the structure recipe)
+    expected = (0.1 * entries + 0.3 * reward_entries) / (1 + math.exp(-3.0))
     sparse = fnvae_loss(model, make_batch(True)).terms["sparse"].item()
     assert sparse == pytest.approx(expected, rel=1e-5)
 
@@ -232,14 +236,16 @@ def test_config_defaults_are_the_appendix_values_but_the_structure_recipes() -> 
     paper = cfg.paper()  # the recipe's departures put back (docs/paper_map.md, departure 13)
     ks = (paper.k_rec, paper.k_pred, paper.k_kl, paper.k_sparse, paper.k_smooth)
     assert ks == (0.8, 0.8, 0.5, 0.1, 0.02)
-    assert (paper.mask_warmup_steps, paper.segment_mates, paper.mask_gradient) == (
-        0, 0, "straight_through")
+    assert (paper.mask_warmup_steps, paper.segment_mates, paper.mask_gradient,
+            paper.reward_mask_gradient) == (0, 0, "straight_through", "straight_through")
     assert (cfg.k_kl, cfg.k_sparse, cfg.mask_warmup_steps, cfg.segment_mates,
-            cfg.mask_gradient, cfg.learning_rate) == (0.05, 0.5, 800, 16, "leave_one_out", 1e-3)
+            cfg.mask_gradient, cfg.reward_mask_gradient, cfg.learning_rate) == (
+        0.05, 0.5, 800, 16, "leave_one_out", "contrast", 1e-3)
     assert replace(paper, **{name: getattr(cfg, name) for name in PAPER_VALUES}) == cfg
-    weights = (cfg.w_s_s, cfg.w_a_s, cfg.w_theta_s_s, cfg.w_s_r, cfg.w_a_r,
-               cfg.w_theta_s_theta_s, cfg.w_theta_r_theta_r, cfg.w_s_o)
+    weights = (paper.w_s_s, paper.w_a_s, paper.w_theta_s_s, paper.w_s_r, paper.w_a_r,
+               paper.w_theta_s_theta_s, paper.w_theta_r_theta_r, paper.w_s_o)
     assert all(w == 0.1 for w in weights)
+    assert (cfg.w_s_r, cfg.w_a_r) == (0.3, 0.3)  # the recipe's reward masks'; the rest D.4's
     assert cfg.latent_dim == 40 and cfg.lstm_hidden == 256 and cfg.inference_hidden == 256
     assert cfg.cf_dynamics_hidden == 512 and cfg.decoder_hidden == 512
     assert cfg.cnn_filters == (32, 64, 128, 256, 256) and cfg.cnn_kernels == (5, 3, 3, 3, 4)

@@ -115,6 +115,10 @@ def test_a_symbolic_run_takes_the_presets_symbolic_initialisation() -> None:
     assert back.run.init_updates == pixels
     assert back.model.mask_warmup_steps == round(WARMUP_SHARE * pixels)
     assert parse_config(["--symbolic", "--init-updates", "40"]).run.init_updates == 40
+    run, pixel_run = parse_config(["--symbolic"]).run, back.run
+    assert (run.init_episodes, run.model_batch) == (
+        SYMBOLIC_DEFAULTS["cpu"]["run.init_episodes"], SYMBOLIC_DEFAULTS["cpu"]["run.model_batch"])
+    assert (pixel_run.init_episodes, pixel_run.model_batch) == (20, 16)  # sized for pixels
     assert parse_config(["--preset", "paper", "--symbolic"]).run.init_updates == \
         preset_config("paper").run.init_updates  # a preset without symbolic values
 
@@ -132,10 +136,14 @@ def test_paper_model_puts_back_the_appendix_values_and_flags_beside_it_win() -> 
 
 def test_a_saved_model_section_without_the_recipes_fields_reads_as_trained() -> None:
     saved = json.loads(preset_config("cpu", "half_cheetah_wind_aep").to_json())
+    del saved["model"]["reward_mask_gradient"]  # saved when one gradient trained every mask
+    model = TrainConfig.from_json(json.dumps(saved)).model
+    assert model.reward_mask_gradient == model.mask_gradient == "leave_one_out"
     for name in ("segment_mates", "mask_gradient"):
         del saved["model"][name]
     model = TrainConfig.from_json(json.dumps(saved)).model
-    assert (model.segment_mates, model.mask_gradient) == (0, "straight_through")
+    assert (model.segment_mates, model.mask_gradient, model.reward_mask_gradient) == (
+        0, "straight_through", "straight_through")
 
 
 def test_a_tasks_defaults_sit_between_the_preset_and_the_flags(tmp_path: Path) -> None:
@@ -180,6 +188,9 @@ def test_a_flat_config_file_reads_as_it_was_trained() -> None:
     assert config.env.task == "half_cheetah_wind_aep" and config.run.run_dir == "runs/old"
     del flat["input_clip"]  # saved before the clip existed: trained without it
     assert TrainConfig.from_json(json.dumps(flat)).policy.input_clip == 0.0
+    flat["mask_gradient"] = "contrast"  # one gradient for every mask then
+    model = TrainConfig.from_json(json.dumps(flat)).model
+    assert model.mask_gradient == model.reward_mask_gradient == "contrast"
 
 
 def test_every_flat_name_and_switch_reaches_a_path() -> None:
