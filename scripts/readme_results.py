@@ -4,7 +4,9 @@
     .venv/bin/python scripts/readme_results.py --check   # exit 1 where the README is stale
 
 Each report folder of `REPORTS` was written by `python -m pixel_fans.report` (its summary.md is
-the table of its report.md); `tests/test_readme_results.py` checks that the README holds them.
+the table of its report.md), `STRUCTURE` by `python -m pixel_fans.bench.structure --out` (its
+summary.md is the table of its scores.json); `tests/test_readme_results.py` checks that the
+README holds them and that they are what their commands make of the committed data.
 """
 
 from __future__ import annotations
@@ -16,6 +18,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 REPORTS: tuple[str, ...] = ("docs/results/table_a1_cpu",)
 """Report folders whose tables the README shows, in order."""
+STRUCTURE = "docs/results/structure"
+"""The structure benchmark's folder, whose table follows the reports'."""
 START = "<!-- results: written by scripts/readme_results.py from the reports below -->"
 END = "<!-- end of results -->"
 
@@ -27,6 +31,9 @@ def readme_block(root: Path = ROOT) -> str:
         table = (root / folder / "summary.md").read_text().strip()
         parts.append(f"{table}\n\nFrom [{folder}/report.md]({folder}/report.md) (Wilcoxon "
                      "tests, rliable aggregates, adaptation latency, curves).")
+    table = (root / STRUCTURE / "summary.md").read_text().strip()
+    parts.append(f"{table}\n\nPer process: [{STRUCTURE}/report.txt]({STRUCTURE}/report.txt); "
+                 "the reading: `docs/structure.md`.")
     return "\n\n".join(parts)
 
 

@@ -1,5 +1,6 @@
-"""The committed reports are what `python -m pixel_fans.report` makes of the committed results,
-byte for byte, and the README's results block is what `scripts/readme_results.py` makes of them."""
+"""The committed reports are what `python -m pixel_fans.report` (and `bench.structure
+--rewrite`) make of the committed results, byte for byte, and the README's results block is what
+`scripts/readme_results.py` makes of them."""
 
 import importlib.util
 import re
@@ -8,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from pixel_fans.bench.structure import rewrite_results
 from pixel_fans.report.write import REPORT, SUMMARY, write_report
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -40,3 +42,11 @@ def test_a_committed_report_is_regenerated_byte_for_byte(folder: str, tmp_path: 
     write_report([Path(word) for word in words[3:cut]], tmp_path, title, command)
     assert (tmp_path / REPORT).read_bytes() == committed.read_bytes()
     assert (tmp_path / SUMMARY).read_bytes() == (ROOT / folder / SUMMARY).read_bytes()
+
+
+def test_the_committed_structure_table_is_what_its_scores_make(tmp_path: Path) -> None:
+    committed = ROOT / readme_results.STRUCTURE
+    (tmp_path / "scores.json").write_bytes((committed / "scores.json").read_bytes())
+    rewrite_results(tmp_path)
+    for name in ("report.txt", "summary.md"):
+        assert (tmp_path / name).read_bytes() == (committed / name).read_bytes(), name

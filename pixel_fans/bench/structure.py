@@ -20,15 +20,20 @@ episodes, the FN-VAE fitted, the graph fixed), then scores
 
 and prints one row per process, then per size and mask the mean and the worst over processes.
 The goal (issue 21): mean F1 ≥ 0.9 and worst ≥ 0.8 on s→s, a→s, θ^s→s and s→r.
+
+`--out DIR` also writes DIR/scores.json (every score and the train flags), DIR/report.txt (what
+was printed) and DIR/summary.md (the goal's masks per size, the table the README shows);
+`--rewrite DIR` writes the last two again from scores.json, with no training.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -186,6 +191,47 @@ def format_report(scores: list[ProcessScore], argv: tuple[str, ...]) -> str:
                       *format_summary(scores)])
 
 
+def format_markdown(scores: list[ProcessScore], argv: tuple[str, ...]) -> str:
+    """Per size, the FN-VAE's F1 mean / worst on the goal's masks and the CI test's beside it,
+    as a markdown table with its caption."""
+    names = {"s->s": "s→s", "a->s": "a→s", "theta_s->s": "θ^s→s", "s->r": "s→r"}
+    shown = f"`{' '.join(argv)}`" if argv else "none"
+    lines = [f"Structure learning on {len(scores)} generated processes (`python -m "
+             f"pixel_fans.bench.structure`, train flags: {shown}): F1 mean / worst of the "
+             "FN-VAE (of the CI test on the same episodes):", "",
+             "| processes | " + " | ".join(names[key] for key in SCORED_MASKS)
+             + " | s^min exact |", "| --- " * (len(SCORED_MASKS) + 2) + "|"]
+    for size in dict.fromkeys(score.size for score in scores):
+        group = [score for score in scores if score.size == size]
+        cells = []
+        for key in SCORED_MASKS:
+            model = [score.f1[key] for score in group]
+            base = [score.baseline_f1[key] for score in group]
+            cells.append(f"{np.mean(model):.2f} / {min(model):.2f} "
+                         f"({np.mean(base):.2f} / {min(base):.2f})")
+        exact = sum(score.s_min_exact for score in group)
+        lines.append(f"| {len(group)} {size} | " + " | ".join(cells)
+                     + f" | {exact} of {len(group)} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_results(scores: list[ProcessScore], argv: tuple[str, ...], out: Path) -> None:
+    """DIR/scores.json, report.txt and summary.md (see the module docstring)."""
+    out.mkdir(parents=True, exist_ok=True)
+    saved = {"train_flags": list(argv), "scores": [asdict(score) for score in scores]}
+    (out / "scores.json").write_text(json.dumps(saved, indent=1) + "\n")
+    rewrite_results(out)
+
+
+def rewrite_results(out: Path) -> None:
+    """report.txt and summary.md of `out` from its scores.json."""
+    saved = json.loads((out / "scores.json").read_text())
+    scores = [ProcessScore(**score) for score in saved["scores"]]
+    argv = tuple(saved["train_flags"])
+    (out / "report.txt").write_text(format_report(scores, argv) + "\n")
+    (out / "summary.md").write_text(format_markdown(scores, argv))
+
+
 def main(argv: list[str] | None = None) -> str:
     parser = argparse.ArgumentParser(prog="python -m pixel_fans.bench.structure",
                                      description=__doc__,
@@ -193,9 +239,18 @@ def main(argv: list[str] | None = None) -> str:
     parser.add_argument("--processes", type=int, default=10, help="processes of each size")
     parser.add_argument("--sizes", nargs="+", choices=sorted(SIZES), default=["small", "large"])
     parser.add_argument("--workers", type=int, default=2, help="processes scored at a time")
+    parser.add_argument("--out", type=Path, help="write scores.json, report.txt, summary.md here")
+    parser.add_argument("--rewrite", type=Path, metavar="DIR",
+                        help="only write DIR's report.txt and summary.md from its scores.json")
     parser.add_argument("train", nargs="*",
                         help="flags of every run, after -- (e.g. --preset paper --seed 1)")
     args = parser.parse_args(argv)
+    if args.rewrite is not None:
+        if not (args.rewrite / "scores.json").is_file():
+            parser.error(f"--rewrite {args.rewrite}: no scores.json there; give a folder "
+                         "that --out wrote")
+        rewrite_results(args.rewrite)
+        return (args.rewrite / "report.txt").read_text()
     jobs = [(size, seed) for size in args.sizes for seed in range(args.processes)]
     flags = tuple(args.train)
     print("\n".join(report_header(len(jobs), flags)), flush=True)
@@ -206,6 +261,8 @@ def main(argv: list[str] | None = None) -> str:
             scores.append(score)
             print(format_row(score), flush=True)
     print("\n".join(format_summary(scores)), flush=True)
+    if args.out is not None:
+        write_results(scores, flags, args.out)
     return format_report(scores, flags)
 
 

@@ -36,9 +36,10 @@ columns their possible parents, the layout of graph.json. Its edge probability i
   `contrast`, with their L1 weights w4 = w5 = 0.3), the others by `mask_gradient` (default
   `leave_one_out`). On the reward, leave-one-out still kept a state that predicts a reward
   parent in place of the parent (c^{s→r} F1 0.00 on a generated process and on
-  `examples/factored_process.py`): the networks fit the proxy, so the parent's straight-through
-  gradient is ≈ 0 and the L1 term prunes it. Contrast measures each edge's benefit directly and
-  recovered both (1.00); on the dynamics masks it left them dense (docs/structure.md).
+  `examples/factored_process.py`), most likely by the first trap above: once the networks fit
+  the proxy, the parent's straight-through gradient is ≈ 0 and the L1 term erodes it. Contrast
+  measures each edge's benefit directly and recovered both (1.00); on the dynamics masks it left
+  them dense (docs/structure.md).
 - Warm-up: for the first `mask_warmup_steps` updates the draws come from detached logits and
   the sparsity term is zero, so the networks fit before any edge is judged; the anneal starts
   after it. Judged from the first update, an unfitted network gains nothing from a true parent,

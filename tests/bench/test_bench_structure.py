@@ -3,6 +3,8 @@ system whose graph is known, and the benchmark end to end with a tiny budget (re
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -78,10 +80,26 @@ def test_generated_processes_differ_keep_distractors_out_and_change_as_told() ->
 
 
 def test_tiny_benchmark_scores_every_process_and_prints_the_table(
-        capsys: pytest.CaptureFixture[str]) -> None:
-    report = main(["--processes", "2", "--sizes", "small", "--workers", "1", "--",
-                   "--preset", "debug"])
+        capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    out = tmp_path / "structure"
+    report = main(["--processes", "2", "--sizes", "small", "--workers", "1", "--out", str(out),
+                   "--", "--preset", "debug"])
     assert capsys.readouterr().out.strip() == report.strip()
+    assert (out / "report.txt").read_text() == report + "\n"
+    summary = (out / "summary.md").read_text().splitlines()
+    assert "2 generated processes" in summary[0] and "`--preset debug`" in summary[0]
+    assert summary[2] == "| processes | s→s | a→s | θ^s→s | s→r | s^min exact |"
+    assert len(summary) == 5 and summary[4].startswith("| 2 small | ")
+    assert summary[4].count("(") == 4  # each goal mask with the CI test's F1 beside it
+    written = {name: (out / name).read_bytes() for name in ("report.txt", "summary.md")}
+    for name in written:
+        (out / name).unlink()
+    assert main(["--rewrite", str(out)]) == report + "\n"  # from scores.json alone
+    assert {name: (out / name).read_bytes() for name in written} == written
+    with pytest.raises(SystemExit) as failure:
+        main(["--rewrite", str(tmp_path)])
+    assert failure.value.code == 2
+    assert "no scores.json there" in capsys.readouterr().err
     lines = report.splitlines()
     assert lines[0].startswith("generated_fnmdp: 2 processes") and "--preset debug" in lines[0]
     rows = [line.split() for line in lines[2:4]]
