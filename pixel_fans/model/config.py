@@ -14,7 +14,9 @@ from typing import Literal, get_args
 from pixel_fans.envs.spec import EnvSpec
 
 Smoothness = Literal["plain", "ma", "ema"]
-MaskGradient = Literal["straight_through", "leave_one_out", "contrast", "relaxed"]
+MaskGradient = Literal[
+    "straight_through", "leave_one_out", "contrast", "paired_contrast", "relaxed"
+]
 ThetaPosterior = Literal["segment", "step"]
 SMOOTHNESS_KINDS: tuple[str, ...] = get_args(Smoothness)
 MASK_GRADIENTS: tuple[str, ...] = get_args(MaskGradient)
@@ -81,10 +83,11 @@ class FNVAEConfig:
     the batch's steps) or `relaxed` (soft draws). The reward masks take
     `reward_mask_gradient`."""
     reward_mask_gradient: MaskGradient = "contrast"
-    """How the logits of c^{s→r} and c^{a→r} learn (the choices of `mask_gradient`). `contrast`
-    with w4 = w5 = 0.3 is the structure recipe's: under `leave_one_out` c^{s→r} keeps a state
-    that predicts a reward parent in place of it (F1 0.00 on a generated process and on
-    `examples/factored_process.py`, 1.00 with contrast; docs/structure.md)."""
+    """How the logits of c^{s→r} and c^{a→r} learn (the choices of `mask_gradient`, and
+    `paired_contrast`: each edge's gap measured with it forced on and off at the same steps and
+    draws). `contrast` with w4 = w5 = 0.3 is the structure recipe's: under `leave_one_out`
+    c^{s→r} keeps a state that predicts a reward parent in place of it (F1 0.00 on a generated
+    process and on `examples/factored_process.py`, 1.00 with contrast; docs/structure.md)."""
     mask_tau_start: float = 1.0
     """Gumbel-sigmoid temperature at update 0."""
     mask_tau_end: float = 0.2
@@ -164,6 +167,9 @@ class FNVAEConfig:
                 raise ValueError(
                     f"{name} must be one of {MASK_GRADIENTS}, got {getattr(self, name)}"
                 )
+        if self.mask_gradient == "paired_contrast":
+            raise ValueError("mask_gradient='paired_contrast' applies to the reward masks only: "
+                             "set reward_mask_gradient to it")
         if not 0.0 < self.mask_threshold < 1.0:
             raise ValueError(f"mask_threshold must lie in (0, 1), got {self.mask_threshold}")
         if self.mask_warmup_steps < 0 or self.mask_anneal_steps < 0:

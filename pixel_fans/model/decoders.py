@@ -94,10 +94,12 @@ class RewardDecoder(_GaussianReward):
         theta_r: torch.Tensor,
         masks: dict[str, torch.Tensor],
         valid: torch.Tensor | None = None,
+        track: bool = True,
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """valid `(...)` bool: rows with a real action, not padding (None: all)."""
-        s = self.states_in(states, masks["s_to_r"][..., 0, :])
-        a = self.actions_in(actions, masks["a_to_r"][..., 0, :], valid)
+        """valid `(...)` bool: rows with a real action, not padding (None: all); track: whether
+        this pass moves the masked inputs' running means (not for extra scoring passes)."""
+        s = self.states_in(states, masks["s_to_r"][..., 0, :], track=track)
+        a = self.actions_in(actions, masks["a_to_r"][..., 0, :], valid, track)
         x = torch.cat([s, a, theta_r], -1)
         return self.head(x)
 

@@ -40,6 +40,11 @@ columns their possible parents, the layout of graph.json. Its edge probability i
   the proxy, the parent's straight-through gradient is ≈ 0 and the L1 term erodes it. Contrast
   measures each edge's benefit directly and recovered both (1.00); on the dynamics masks it left
   them dense (docs/structure.md).
+- `reward_mask_gradient = "paired_contrast"`: the contrast's gradient, but each reward edge's gap
+  is measured with the edge forced on and forced off at the same steps, every other edge as
+  drawn (`objective.paired_reward_gaps`, no gradient, 2·(d + m) extra passes of the reward
+  head), then applied by `gap_surrogate`. The unpaired gap compares different steps, so its
+  noise is the spread of the loss over the batch, not the edge's effect.
 - Warm-up: for the first `mask_warmup_steps` updates the draws come from detached logits and
   the sparsity term is zero, so the networks fit before any edge is judged; the anneal starts
   after it. Judged from the first update, an unfitted network gains nothing from a true parent,
@@ -69,6 +74,8 @@ from pixel_fans.model.config import FNVAEConfig, ModelDims
 
 REWARD_MASKS = ("s_to_r", "a_to_r")
 """The keys of c^{s→r} and c^{a→r}, which learn by `FNVAEConfig.reward_mask_gradient`."""
+CONTRAST_GRADIENTS = ("contrast", "paired_contrast")
+"""The mask gradients whose hard draws carry no gradient: the logits learn by a loss gap."""
 
 
 @dataclass(frozen=True)
@@ -171,11 +178,13 @@ class MaskedInput(nn.Module):
         self.tracking.fill_(False)
 
     def forward(
-        self, x: torch.Tensor, mask: torch.Tensor, valid: torch.Tensor | None = None
+        self, x: torch.Tensor, mask: torch.Tensor, valid: torch.Tensor | None = None,
+        track: bool = True,
     ) -> torch.Tensor:
         """valid: bool over x's leading dims, the rows whose values are real inputs (others,
-        e.g. the zero stand-in for a missing previous state, stay out of x̄); None: all."""
-        if self.training and bool(self.tracking):
+        e.g. the zero stand-in for a missing previous state, stay out of x̄); None: all.
+        track: False leaves x̄ where it is (a pass that only scores, like a paired contrast's)."""
+        if track and self.training and bool(self.tracking):
             with torch.no_grad():
                 rows = x.reshape(-1, x.shape[-1])
                 if valid is not None:
@@ -257,7 +266,7 @@ class GraphMasks(nn.Module):
             if not self.config.learn_masks:
                 out[key] = torch.ones_like(logits)
             elif self.relaxed:
-                detached = bool(self.warming_up) or self.gradient[key] == "contrast"
+                detached = bool(self.warming_up) or self.gradient[key] in CONTRAST_GRADIENTS
                 logits = logits.detach() if detached else logits
                 out[key] = gumbel_sigmoid(logits.expand(*shape, *logits.shape),
                                           float(self.temperature),
@@ -270,9 +279,10 @@ class GraphMasks(nn.Module):
         return out
 
     def contrasting(self, key: str) -> bool:
-        """Whether this forward pass's logits of mask `key` learn by `contrast_surrogate`."""
+        """Whether this forward pass's logits of mask `key` learn by a loss gap
+        (`gap_surrogate`, from `contrast_surrogate` or a paired gap)."""
         return (self.relaxed and not bool(self.warming_up)
-                and self.gradient[key] == "contrast")
+                and self.gradient[key] in CONTRAST_GRADIENTS)
 
     def contrast_surrogate(
         self, key: str, loss: torch.Tensor, draws: torch.Tensor, valid: torch.Tensor,
@@ -292,7 +302,12 @@ class GraphMasks(nn.Module):
         mean_off = (per_edge * off).sum((0, 1)) / off.sum((0, 1)).clamp_min(1.0)
         both = (on.sum((0, 1)) > 0) & (off.sum((0, 1)) > 0)  # else no contrast to measure
         gap = torch.where(both, mean_on - mean_off, torch.zeros_like(mean_on))
-        surrogate = scale * (self.logits[key] * gap).sum()
+        return self.gap_surrogate(key, gap, scale)
+
+    def gap_surrogate(self, key: str, gap: torch.Tensor, scale: float) -> torch.Tensor:
+        """A zero-valued term whose gradient on mask `key`'s logits is scale·gap, gap
+        `(rows, cols)` an estimate of ∂loss/∂p per edge (no gradient of its own)."""
+        surrogate = scale * (self.logits[key] * gap.detach()).sum()
         return surrogate - surrogate.detach()
 
     def sparsity(self) -> torch.Tensor:

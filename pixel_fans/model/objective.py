@@ -15,8 +15,9 @@ Both: `rec_rw` −log p_β1(r_t | s_t, a_t, θ^r; c), `pred_rw` −log p_β2(r_{
 θ^r), `kl_theta_s`, `kl_theta_r` (Eq. A5/A11), `sparse` (Eq. A6/A12), `smooth` (Eq. A7/A13, or
 the MA / EMA variants of C.5). For the masks that learn by the contrast gradient (by default
 c^{s→r} and c^{a→r}, `FNVAEConfig.reward_mask_gradient`), `mask_contrast` (value 0) carries
-their gradient from the rec and KL terms that read them (`GraphMasks.contrast_surrogate`),
-already weighted.
+their gradient from the rec and KL terms that read them (`GraphMasks.contrast_surrogate`;
+with `paired_contrast`, from the reward head scored with each edge forced on and off:
+`paired_reward_gaps`), already weighted.
 
 Scales: likelihood terms sum over the dimensions of one step (pixels: k·H·W·3 values) and average
 over the steps they apply to (the reward terms skip an episode's final row, whose action and
@@ -38,6 +39,7 @@ import torch
 from pixel_fans.model.batch import valid_actions
 from pixel_fans.model.fnvae import FNVAE
 from pixel_fans.model.losses import gaussian_kl, gaussian_nll, kl_rate, masked_mean, smoothness
+from pixel_fans.model.masks import REWARD_MASKS
 from pixel_fans.model.types import Carry, LossOutput, SequenceOutput
 
 DYNAMICS_MASKS = ("s_to_s", "a_to_s", "theta_s_to_s")
@@ -72,7 +74,8 @@ def compute_terms(
               averaged_over_valid: bool = True) -> None:
         """The contrast gradient of those of `keys` that learn by it, from a per-child,
         per-step loss `(B, T, rows)`."""
-        keys = tuple(key for key in keys if model.masks.contrasting(key))
+        keys = tuple(key for key in keys if model.masks.contrasting(key)
+                     and model.masks.gradient[key] == "contrast")
         if keys:
             share = 1.0 if averaged_over_valid else valid.sum().item() / steps
             surrogates.extend(model.masks.contrast_surrogate(key, loss, masks[key], valid,
@@ -109,7 +112,12 @@ def compute_terms(
 
     reward_mean, reward_std = model.reward(s, action, theta_r, masks, acted)
     rec_rw = gaussian_nll(reward, reward_mean, reward_std)
-    judge(("s_to_r", "a_to_r"), rec_rw.unsqueeze(-1), acted, cfg.k_rec)
+    judge(REWARD_MASKS, rec_rw.unsqueeze(-1), acted, cfg.k_rec)
+    paired = tuple(key for key in REWARD_MASKS if model.masks.contrasting(key)
+                   and model.masks.gradient[key] == "paired_contrast")
+    for key, gap in paired_reward_gaps(model, paired, s, action, theta_r, masks, reward,
+                                       acted).items():
+        surrogates.append(model.masks.gap_surrogate(key, gap, cfg.k_rec))
     terms["rec_rw"] = masked_mean(rec_rw, acted)
     next_mean, next_std = model.predict_reward(
         s[:, :-1], action[:, :-1], action[:, 1:], theta_r[:, :-1]
@@ -134,6 +142,35 @@ def compute_terms(
     if surrogates:
         terms["mask_contrast"] = torch.stack(surrogates).sum()
     return terms
+
+
+def paired_reward_gaps(
+    model: FNVAE, keys: tuple[str, ...], states: torch.Tensor, actions: torch.Tensor,
+    theta_r: torch.Tensor, masks: Mapping[str, torch.Tensor], reward: torch.Tensor,
+    acted: torch.Tensor,
+) -> dict[str, torch.Tensor]:
+    """Per reward mask in `keys`, the gap `(1, cols)` of each edge: the mean reward NLL over the
+    acted steps with the edge forced on minus with it forced off, every other edge as drawn
+    (`reward_mask_gradient = "paired_contrast"`). Both sides score the same steps and draws, so
+    the gap carries the edge's effect without the spread of the loss across the batch.
+
+    states `(B, T, d)`, actions `(B, T, m)`, theta_r `(B, T, q)`, masks the per-step draws
+    `(B, T, 1, cols)`, reward `(B, T)` normalised, acted `(B, T)` bool."""
+    gaps: dict[str, torch.Tensor] = {}
+    with torch.no_grad():
+        for key in keys:
+            draws = masks[key]
+            cols = draws.shape[-1]
+            edge = torch.eye(cols, dtype=draws.dtype, device=draws.device)[:, None, None, None]
+            forced = torch.cat([torch.maximum(draws, edge), draws * (1.0 - edge)])  # (2·cols, ...)
+            tiled = [x.expand(forced.shape[0], *x.shape)
+                     for x in (states, actions, theta_r, acted, reward)]
+            mean, std = model.reward_decoder(*tiled[:3], {**masks, key: forced}, tiled[3],
+                                             track=False)
+            nll = gaussian_nll(tiled[4], mean, std)
+            per_side = (nll * acted).sum((1, 2)) / acted.sum().clamp_min(1)
+            gaps[key] = (per_side[:cols] - per_side[cols:]).unsqueeze(0)
+    return gaps
 
 
 def mate_terms(model: FNVAE, batch: dict[str, torch.Tensor], theta_s: torch.Tensor,

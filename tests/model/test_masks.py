@@ -6,7 +6,9 @@ import pytest
 import torch
 from fnvae_helpers import make_batch, make_model
 
-from pixel_fans.model import FNVAE
+from pixel_fans.model import FNVAE, FNVAEConfig
+from pixel_fans.model.batch import valid_actions
+from pixel_fans.model.losses import gaussian_nll
 from pixel_fans.model.masks import gumbel_sigmoid, linear_temperature
 from pixel_fans.model.objective import fnvae_loss
 
@@ -288,6 +290,49 @@ def test_the_reward_masks_learn_by_contrast_and_the_others_by_leave_one_out_by_d
                                                                  model.config.w_s_r))
     assert torch.allclose(logits["s_to_s"].grad, torch.full_like(logits["s_to_s"],
                                                                  model.config.w_s_s * slope))
+
+
+def test_paired_contrast_gradient_is_the_reward_loss_with_each_edge_forced_on_minus_off() -> None:
+    model = make_model(False, reward_mask_gradient="paired_contrast", mask_init_logit=0.0)
+    model.train()
+    batch = make_batch(False)
+    torch.manual_seed(3)
+    out = fnvae_loss(model, batch)
+    assert out.terms["mask_contrast"].item() == 0.0
+    out.total.backward()
+    grad = model.masks.logits["s_to_r"].grad
+    # by hand, from the same pass's draws: the rec_rw NLL with edge s_j forced on minus off,
+    # averaged over the acted steps; the logit's gradient is k1·gap + k4·w4 (both ∂/∂p)
+    cfg, seq = model.config, out.output
+    s, theta_r = seq.states.sample.detach(), seq.factors.theta_r.detach()
+    action, reward = batch["action"], model.normalize_reward(batch["reward"])
+    acted = valid_actions(batch)
+    gaps = []
+    for j in range(model.dims.state_dim):
+        sides = []
+        for value in (1.0, 0.0):
+            forced = seq.masks["s_to_r"].clone()
+            forced[..., j] = value
+            with torch.no_grad():
+                mean, std = model.reward_decoder(s, action, theta_r,
+                                                 {**seq.masks, "s_to_r": forced}, acted,
+                                                 track=False)
+            sides.append(gaussian_nll(reward, mean, std)[acted].mean().item())
+        gaps.append(sides[0] - sides[1])
+    expected = torch.tensor(gaps) * cfg.k_rec + cfg.k_sparse * cfg.w_s_r
+    assert torch.allclose(grad[0], expected, rtol=1e-4, atol=1e-6)
+    assert any(abs(gap) > 1e-4 for gap in gaps)  # the edges do change the reward's loss
+    # the scoring passes leave the masked inputs' running means as the plain contrast's pass does
+    plain = make_model(False, reward_mask_gradient="contrast", mask_init_logit=0.0).train()
+    model = make_model(False, reward_mask_gradient="paired_contrast", mask_init_logit=0.0).train()
+    for each in (plain, model):
+        torch.manual_seed(3)
+        fnvae_loss(each, batch)
+    for name in ("states_in", "actions_in"):
+        moved, once = (getattr(each.reward_decoder, name).mean for each in (model, plain))
+        assert moved.abs().sum() > 0 and torch.equal(moved, once)
+    with pytest.raises(ValueError, match="reward masks only"):
+        FNVAEConfig(mask_gradient="paired_contrast")
 
 
 def test_one_gradient_for_every_mask_when_the_reward_masks_are_given_the_same() -> None:
