@@ -42,9 +42,9 @@ columns their possible parents, the layout of graph.json. Its edge probability i
   them dense (docs/structure.md).
 - `reward_mask_gradient = "paired_contrast"`: the contrast's gradient, but each reward edge's gap
   is measured with the edge forced on and forced off at the same steps, every other edge as
-  drawn (`objective.paired_reward_gaps`, no gradient, 2·(d + m) extra passes of the reward
-  head), then applied by `gap_surrogate`. The unpaired gap compares different steps, so its
-  noise is the spread of the loss over the batch, not the edge's effect.
+  drawn (`objective.paired_reward_gaps`, no gradient; one side is the drawn graph, so d + m
+  extra passes of the reward head), then applied by `gap_surrogate`. The unpaired gap compares
+  different steps, so its noise is the spread of the loss over the batch, not the edge's effect.
 - Warm-up: for the first `mask_warmup_steps` updates the draws come from detached logits and
   the sparsity term is zero, so the networks fit before any edge is judged; the anneal starts
   after it. Judged from the first update, an unfitted network gains nothing from a true parent,

@@ -115,8 +115,8 @@ def compute_terms(
     judge(REWARD_MASKS, rec_rw.unsqueeze(-1), acted, cfg.k_rec)
     paired = tuple(key for key in REWARD_MASKS if model.masks.contrasting(key)
                    and model.masks.gradient[key] == "paired_contrast")
-    for key, gap in paired_reward_gaps(model, paired, s, action, theta_r, masks, reward,
-                                       acted).items():
+    for key, gap in paired_reward_gaps(model, paired, s, action, theta_r, masks, reward, acted,
+                                       rec_rw).items():
         surrogates.append(model.masks.gap_surrogate(key, gap, cfg.k_rec))
     terms["rec_rw"] = masked_mean(rec_rw, acted)
     next_mean, next_std = model.predict_reward(
@@ -147,29 +147,31 @@ def compute_terms(
 def paired_reward_gaps(
     model: FNVAE, keys: tuple[str, ...], states: torch.Tensor, actions: torch.Tensor,
     theta_r: torch.Tensor, masks: Mapping[str, torch.Tensor], reward: torch.Tensor,
-    acted: torch.Tensor,
+    acted: torch.Tensor, drawn_nll: torch.Tensor,
 ) -> dict[str, torch.Tensor]:
     """Per reward mask in `keys`, the gap `(1, cols)` of each edge: the mean reward NLL over the
     acted steps with the edge forced on minus with it forced off, every other edge as drawn
     (`reward_mask_gradient = "paired_contrast"`). Both sides score the same steps and draws, so
-    the gap carries the edge's effect without the spread of the loss across the batch.
+    the gap carries the edge's effect without the spread of the loss across the batch. One side
+    of each step is the drawn graph, whose NLL `drawn_nll` the loss has; one pass per edge scores
+    the graph with that edge flipped.
 
     states `(B, T, d)`, actions `(B, T, m)`, theta_r `(B, T, q)`, masks the per-step draws
-    `(B, T, 1, cols)`, reward `(B, T)` normalised, acted `(B, T)` bool."""
+    `(B, T, 1, cols)`, reward `(B, T)` normalised, acted `(B, T)` bool, drawn_nll `(B, T)`."""
     gaps: dict[str, torch.Tensor] = {}
     with torch.no_grad():
         for key in keys:
             draws = masks[key]
             cols = draws.shape[-1]
             edge = torch.eye(cols, dtype=draws.dtype, device=draws.device)[:, None, None, None]
-            forced = torch.cat([torch.maximum(draws, edge), draws * (1.0 - edge)])  # (2·cols, ...)
-            tiled = [x.expand(forced.shape[0], *x.shape)
-                     for x in (states, actions, theta_r, acted, reward)]
-            mean, std = model.reward_decoder(*tiled[:3], {**masks, key: forced}, tiled[3],
+            flipped = draws + edge * (1.0 - 2.0 * draws)  # (cols, B, T, 1, cols): edge j flipped
+            tiled = [x.expand(cols, *x.shape) for x in (states, actions, theta_r, acted, reward)]
+            mean, std = model.reward_decoder(*tiled[:3], {**masks, key: flipped}, tiled[3],
                                              track=False)
-            nll = gaussian_nll(tiled[4], mean, std)
-            per_side = (nll * acted).sum((1, 2)) / acted.sum().clamp_min(1)
-            gaps[key] = (per_side[:cols] - per_side[cols:]).unsqueeze(0)
+            flipped_nll = gaussian_nll(tiled[4], mean, std)  # (cols, B, T)
+            sign = 2.0 * draws[..., 0, :].movedim(-1, 0) - 1.0  # +1 where the edge was drawn
+            gap = sign * (drawn_nll.detach() - flipped_nll) * acted
+            gaps[key] = (gap.sum((1, 2)) / acted.sum().clamp_min(1)).unsqueeze(0)
     return gaps
 
 
