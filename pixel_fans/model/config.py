@@ -82,12 +82,14 @@ class FNVAEConfig:
     `contrast` (hard draws; each edge's gradient is the loss with it drawn minus without, over
     the batch's steps) or `relaxed` (soft draws). The reward masks take
     `reward_mask_gradient`."""
-    reward_mask_gradient: MaskGradient = "contrast"
+    reward_mask_gradient: MaskGradient = "paired_contrast"
     """How the logits of c^{s→r} and c^{a→r} learn (the choices of `mask_gradient`, and
-    `paired_contrast`: each edge's gap measured with it forced on and off at the same steps and
-    draws). `contrast` with w4 = w5 = 0.3 is the structure recipe's: under `leave_one_out`
-    c^{s→r} keeps a state that predicts a reward parent in place of it (F1 0.00 on a generated
-    process and on `examples/factored_process.py`, 1.00 with contrast; docs/structure.md)."""
+    `paired_contrast`: the contrast with each edge's gap measured with it forced on and off at
+    the same steps and draws). A contrast with w4 = w5 = 0.3 is the structure recipe's: under
+    `leave_one_out` c^{s→r} keeps a state that predicts a reward parent in place of it (F1 0.00
+    on a generated process and on `examples/factored_process.py`, 1.00 with `contrast`); the
+    paired gap also prunes the non-parents the unpaired one left on `small` 2 and 9 (c^{s→r}
+    0.67 and 0.50 → 1.00; docs/structure.md, session 33)."""
     mask_tau_start: float = 1.0
     """Gumbel-sigmoid temperature at update 0."""
     mask_tau_end: float = 0.2

@@ -261,14 +261,14 @@ def test_contrast_mode_draws_hard_masks_without_gradient_and_learns_through_the_
 
 
 @pytest.mark.parametrize("pixels", [False, True])
-def test_the_reward_masks_learn_by_contrast_and_the_others_by_leave_one_out_by_default(
+def test_the_reward_masks_learn_by_paired_contrast_and_the_others_by_leave_one_out_by_default(
     pixels: bool,
 ) -> None:
-    # the defaults' gradients (tiny() keeps them); edges at σ 0.5, so that a contrast mask's
-    # draws differ within the batch
+    # the defaults' gradients (tiny() keeps them); edges at σ 0.5, so that every edge is drawn
+    # on at some steps and off at others
     model = make_model(pixels, mask_init_logit=0.0)
     assert (model.config.mask_gradient, model.config.reward_mask_gradient) == (
-        "leave_one_out", "contrast")
+        "leave_one_out", "paired_contrast")
     model.train()
     sample = model.masks.sample((2, 3))
     assert not sample["s_to_r"].requires_grad and not sample["a_to_r"].requires_grad

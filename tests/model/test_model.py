@@ -240,7 +240,7 @@ def test_config_defaults_are_the_appendix_values_but_the_structure_recipes() -> 
             paper.reward_mask_gradient) == (0, 0, "straight_through", "straight_through")
     assert (cfg.k_kl, cfg.k_sparse, cfg.mask_warmup_steps, cfg.segment_mates,
             cfg.mask_gradient, cfg.reward_mask_gradient, cfg.learning_rate) == (
-        0.05, 0.5, 800, 16, "leave_one_out", "contrast", 1e-3)
+        0.05, 0.5, 800, 16, "leave_one_out", "paired_contrast", 1e-3)
     assert replace(paper, **{name: getattr(cfg, name) for name in PAPER_VALUES}) == cfg
     weights = (paper.w_s_s, paper.w_a_s, paper.w_theta_s_s, paper.w_s_r, paper.w_a_r,
                paper.w_theta_s_theta_s, paper.w_theta_r_theta_r, paper.w_s_o)
