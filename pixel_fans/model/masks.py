@@ -33,18 +33,20 @@ columns their possible parents, the layout of graph.json. Its edge probability i
   present, barely exceeds its L1 weight, so both stay. Judged given the other parents, the
   proxy's benefit is zero.
 - Per group: the reward masks c^{s→r}, c^{a→r} learn by `reward_mask_gradient` (default
-  `contrast`, with their L1 weights w4 = w5 = 0.3), the others by `mask_gradient` (default
-  `leave_one_out`). On the reward, leave-one-out still kept a state that predicts a reward
-  parent in place of the parent (c^{s→r} F1 0.00 on a generated process and on
-  `examples/factored_process.py`), most likely by the first trap above: once the networks fit
-  the proxy, the parent's straight-through gradient is ≈ 0 and the L1 term erodes it. Contrast
-  measures each edge's benefit directly and recovered both (1.00); on the dynamics masks it left
-  them dense (docs/structure.md).
+  `paired_contrast`, below, with their L1 weights w4 = w5 = 0.3), the others by
+  `mask_gradient` (default `leave_one_out`). On the reward, leave-one-out still kept a state
+  that predicts a reward parent in place of the parent (c^{s→r} F1 0.00 on a generated process
+  and on `examples/factored_process.py`), most likely by the first trap above: once the
+  networks fit the proxy, the parent's straight-through gradient is ≈ 0 and the L1 term erodes
+  it. Contrast measures each edge's benefit directly and recovered both (1.00); on the dynamics
+  masks it left them dense (docs/structure.md).
 - `reward_mask_gradient = "paired_contrast"`: the contrast's gradient, but each reward edge's gap
   is measured with the edge forced on and forced off at the same steps, every other edge as
   drawn (`objective.paired_reward_gaps`, no gradient; one side is the drawn graph, so d + m
   extra passes of the reward head), then applied by `gap_surrogate`. The unpaired gap compares
-  different steps, so its noise is the spread of the loss over the batch, not the edge's effect.
+  different steps, so its noise is the spread of the loss over the batch, not the edge's effect;
+  with it, non-parents of the reward stayed above the threshold on two generated processes
+  where the paired gap pruned them (docs/structure.md, session 33).
 - Warm-up: for the first `mask_warmup_steps` updates the draws come from detached logits and
   the sparsity term is zero, so the networks fit before any edge is judged; the anneal starts
   after it. Judged from the first update, an unfitted network gains nothing from a true parent,
