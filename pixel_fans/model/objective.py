@@ -74,8 +74,7 @@ def compute_terms(
               averaged_over_valid: bool = True) -> None:
         """The contrast gradient of those of `keys` that learn by it, from a per-child,
         per-step loss `(B, T, rows)`."""
-        keys = tuple(key for key in keys if model.masks.contrasting(key)
-                     and model.masks.gradient[key] == "contrast")
+        keys = gap_learned(model, keys, "contrast")
         if keys:
             share = 1.0 if averaged_over_valid else valid.sum().item() / steps
             surrogates.extend(model.masks.contrast_surrogate(key, loss, masks[key], valid,
@@ -113,8 +112,7 @@ def compute_terms(
     reward_mean, reward_std = model.reward(s, action, theta_r, masks, acted)
     rec_rw = gaussian_nll(reward, reward_mean, reward_std)
     judge(REWARD_MASKS, rec_rw.unsqueeze(-1), acted, cfg.k_rec)
-    paired = tuple(key for key in REWARD_MASKS if model.masks.contrasting(key)
-                   and model.masks.gradient[key] == "paired_contrast")
+    paired = gap_learned(model, REWARD_MASKS, "paired_contrast")
     for key, gap in paired_reward_gaps(model, paired, s, action, theta_r, masks, reward, acted,
                                        rec_rw).items():
         surrogates.append(model.masks.gap_surrogate(key, gap, cfg.k_rec))
@@ -144,6 +142,12 @@ def compute_terms(
     return terms
 
 
+def gap_learned(model: FNVAE, keys: tuple[str, ...], gradient: str) -> tuple[str, ...]:
+    """Those of `keys` whose logits learn by a loss gap in this pass, by `gradient`."""
+    return tuple(key for key in keys
+                 if model.masks.contrasting(key) and model.masks.gradient[key] == gradient)
+
+
 def paired_reward_gaps(
     model: FNVAE, keys: tuple[str, ...], states: torch.Tensor, actions: torch.Tensor,
     theta_r: torch.Tensor, masks: Mapping[str, torch.Tensor], reward: torch.Tensor,
@@ -165,10 +169,10 @@ def paired_reward_gaps(
             cols = draws.shape[-1]
             edge = torch.eye(cols, dtype=draws.dtype, device=draws.device)[:, None, None, None]
             flipped = draws + edge * (1.0 - 2.0 * draws)  # (cols, B, T, 1, cols): edge j flipped
-            tiled = [x.expand(cols, *x.shape) for x in (states, actions, theta_r, acted, reward)]
-            mean, std = model.reward_decoder(*tiled[:3], {**masks, key: flipped}, tiled[3],
-                                             track=False)
-            flipped_nll = gaussian_nll(tiled[4], mean, std)  # (cols, B, T)
+            s, a, tr, valid, r = (x.expand(cols, *x.shape)
+                                  for x in (states, actions, theta_r, acted, reward))
+            mean, std = model.reward_decoder(s, a, tr, {**masks, key: flipped}, valid, track=False)
+            flipped_nll = gaussian_nll(r, mean, std)  # (cols, B, T)
             sign = 2.0 * draws[..., 0, :].movedim(-1, 0) - 1.0  # +1 where the edge was drawn
             gap = sign * (drawn_nll.detach() - flipped_nll) * acted
             gaps[key] = (gap.sum((1, 2)) / acted.sum().clamp_min(1)).unsqueeze(0)
