@@ -106,8 +106,15 @@ class FNVAEConfig:
     k_pred: float = 0.8
     """k2: weight of the one-step prediction terms (D.4)."""
     k_kl: float = 0.05
-    """k3: weight of the KL terms (D.4: 0.5). 0.05 is the structure recipe's: a θ posterior held
-    less tightly to its CF prior follows the factor (docs/structure.md)."""
+    """k3: weight of the KL terms but θ^s's (D.4: 0.5). 0.05 is the structure recipe's: a θ^r
+    posterior held less tightly to its CF prior follows the factor (docs/structure.md)."""
+    k_kl_theta_s: float = 0.5
+    """k3 of θ^s's KL, `kl_theta_s`, from the end of the mask warm-up (D.4's 0.5; during the
+    warm-up θ^s learns at `k_kl`). At `k_kl`'s 0.05 the information θ is given is priced at a
+    sixteenth of the likelihood it buys, and the posterior, which has seen its segment's
+    transitions, bought a spare θ^s dimension to explain a state's noise there: C^{θs→s} 0.67
+    on three generated processes, 1.00 with this (docs/structure.md, session 34). At 0.5 from
+    the first update θ^s was not found under continuous change (|r| 0.27)."""
     k_sparse: float = 0.5
     """k4: weight of the sparsity term (D.4: 0.1). 0.5 after the mask warm-up is the structure
     recipe's, measured over 20 generated processes (docs/structure.md); 0.1 left proxy edges on
@@ -219,7 +226,8 @@ PAPER_VALUES: dict[str, object] = {
 the graph learned from the first update with straight-through gradients, no segment mates; the
 learning rate is the Adam rate used before the recipe (D.4's 0.1 diverges with Adam, departure
 2). They are also what a saved config without these fields was trained with (but one without
-`reward_mask_gradient` trained its reward masks by its `mask_gradient`)."""
+`reward_mask_gradient` trained its reward masks by its `mask_gradient`, one without
+`k_kl_theta_s` weighted θ^s's KL by its `k_kl`)."""
 
 PRESETS: dict[str, FNVAEConfig] = {"default": FNVAEConfig(), "paper": FNVAEConfig().paper(),
                                    "tiny": FNVAEConfig.tiny()}

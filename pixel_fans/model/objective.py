@@ -5,7 +5,7 @@ with log-likelihoods and subtracted KL, sparsity and smoothness; Alg. A1 then de
 gradient, so the signs are flipped here once, consistently):
 
     total = k1 (rec_obs | rec_dyn  + rec_rw [+ mates]) + k2 (pred_obs | pred_dyn + pred_rw)
-          + k3 (kl_theta_s + kl_theta_r [+ kl_s]) + k4 sparse + k5 smooth
+          + k3' kl_theta_s + k3 (kl_theta_r [+ kl_s]) + k4 sparse + k5 smooth
 
 Pixel mode (Eq. A9–A13): `rec_obs` −log p_α1(o_t | s_t; c^{s→o}), `pred_obs` −log p_α2(o_{t+1} |
 s_t, a_t, θ^s), `kl_s` KL(q_φ^o(s_t | τ, θ^s) ‖ p_γ^o(s_t | s_{t-1}, a_{t-1}, θ^s; C)).
@@ -13,11 +13,12 @@ Symbolic mode (Eq. A3–A7): the observation terms are the state terms, `rec_dyn
 s_{t-1}, a_{t-1}, θ^s; C) and `pred_dyn` −log p_α2(s_{t+1} | s_t, a_t, θ^s); there is no `kl_s`.
 Both: `rec_rw` −log p_β1(r_t | s_t, a_t, θ^r; c), `pred_rw` −log p_β2(r_{t+1} | s_t, a_t, a_{t+1},
 θ^r), `kl_theta_s`, `kl_theta_r` (Eq. A5/A11), `sparse` (Eq. A6/A12), `smooth` (Eq. A7/A13, or
-the MA / EMA variants of C.5). For the masks that learn by the contrast gradient (by default
-c^{s→r} and c^{a→r}, `FNVAEConfig.reward_mask_gradient`), `mask_contrast` (value 0) carries
-their gradient from the rec and KL terms that read them (`GraphMasks.contrast_surrogate`;
-with `paired_contrast`, from the reward head scored with each edge forced on and off:
-`paired_reward_gaps`), already weighted.
+the MA / EMA variants of C.5); k3' is `k_kl_theta_s` (k3 during the mask warm-up), k3
+`k_kl`. For the masks that learn by the contrast gradient (by default c^{s→r} and c^{a→r},
+`FNVAEConfig.reward_mask_gradient`), `mask_contrast` (value 0) carries their gradient from the
+rec and KL terms that read them (`GraphMasks.contrast_surrogate`; with `paired_contrast`, from
+the reward head scored with each edge forced on and off: `paired_reward_gaps`), already
+weighted.
 
 Scales: likelihood terms sum over the dimensions of one step (pixels: k·H·W·3 values) and average
 over the steps they apply to (the reward terms skip an episode's final row, whose action and
@@ -129,7 +130,7 @@ def compute_terms(
     parts = model.change_factors.kl_parts(factors, masks)
     for name, (mean_q, std_q, mean_p, std_p) in parts.items():
         kl_dims = gaussian_kl(mean_q, std_q, mean_p, std_p)
-        judge((f"{name}_to_{name}",), kl_dims, factors.kl_rows, cfg.k_kl,
+        judge((f"{name}_to_{name}",), kl_dims, factors.kl_rows, kl_weight(model, name),
               averaged_over_valid=False)
         terms[f"kl_{name}"] = kl_rate(kl_dims.sum(-1), factors.kl_rows, cfg.kl_free_nats)
 
@@ -198,7 +199,8 @@ def mate_terms(model: FNVAE, batch: dict[str, torch.Tensor], theta_s: torch.Tens
 
 
 def weighted_total(terms: dict[str, torch.Tensor], model: FNVAE) -> torch.Tensor:
-    """k1·rec + k2·pred + k3·KL + k4·sparse + k5·smooth over the terms present."""
+    """k1·rec + k2·pred + k3·KL + k4·sparse + k5·smooth over the terms present (θ^s's KL by
+    `kl_weight`)."""
     cfg = model.config
     groups = {
         "rec": cfg.k_rec, "pred": cfg.k_pred, "kl": cfg.k_kl,
@@ -206,5 +208,15 @@ def weighted_total(terms: dict[str, torch.Tensor], model: FNVAE) -> torch.Tensor
     }
     total = next(iter(terms.values())).new_zeros(())
     for name, value in terms.items():
-        total = total + groups[name.split("_")[0]] * value
+        weight = kl_weight(model, "theta_s") if name == "kl_theta_s" else groups[name.split("_")[0]]
+        total = total + weight * value
     return total
+
+
+def kl_weight(model: FNVAE, name: str) -> float:
+    """k3 of the KL of θ group `name`: `k_kl_theta_s` for θ^s once the mask warm-up is over
+    (during it θ^s learns at `k_kl`, as θ^r does), else `k_kl`."""
+    cfg = model.config
+    if name == "theta_s" and not bool(model.masks.warming_up):
+        return cfg.k_kl_theta_s
+    return cfg.k_kl

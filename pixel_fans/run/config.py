@@ -402,7 +402,7 @@ def _build(cls: type, values: Mapping[str, Any], prefix: str = "") -> Any:
     its field's type, keys this version does not know skipped, missing ones at their
     defaults; a model section's missing values of `PAPER_VALUES` at those (a config saved
     before the field existed was trained so), a missing `reward_mask_gradient` at its
-    `mask_gradient`."""
+    `mask_gradient`, a missing `k_kl_theta_s` at its `k_kl`."""
     hints = typing.get_type_hints(cls)
     kwargs: dict[str, Any] = {}
     if cls is FNVAEConfig:
@@ -417,8 +417,11 @@ def _build(cls: type, values: Mapping[str, Any], prefix: str = "") -> Any:
             kwargs[item.name] = _build(kind, value, f"{path}.")  # type: ignore[arg-type]
         else:
             kwargs[item.name] = checked_value(path, value, kind)
-    if cls is FNVAEConfig and "reward_mask_gradient" not in values:
-        kwargs["reward_mask_gradient"] = kwargs["mask_gradient"]  # one gradient for all, then
+    if cls is FNVAEConfig:  # saved before the field existed: one value for all, then
+        if "reward_mask_gradient" not in values:
+            kwargs["reward_mask_gradient"] = kwargs["mask_gradient"]
+        if "k_kl_theta_s" not in values:
+            kwargs["k_kl_theta_s"] = kwargs["k_kl"]
     return cls(**kwargs)
 
 

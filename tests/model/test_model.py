@@ -12,7 +12,7 @@ from fnvae_helpers import make_batch, make_model, make_spec
 from pixel_fans.model import FNVAE, FNVAEConfig
 from pixel_fans.model.config import PAPER_VALUES
 from pixel_fans.model.losses import smoothness
-from pixel_fans.model.objective import fnvae_loss
+from pixel_fans.model.objective import fnvae_loss, weighted_total
 
 # Each term must reach these parameter prefixes (its own networks and masks).
 OWNERS = {
@@ -241,6 +241,7 @@ def test_config_defaults_are_the_appendix_values_but_the_structure_recipes() -> 
     assert (cfg.k_kl, cfg.k_sparse, cfg.mask_warmup_steps, cfg.segment_mates,
             cfg.mask_gradient, cfg.reward_mask_gradient, cfg.learning_rate) == (
         0.05, 0.5, 800, 16, "leave_one_out", "paired_contrast", 1e-3)
+    assert cfg.k_kl_theta_s == paper.k_kl_theta_s == 0.5  # D.4's k3, after the mask warm-up
     assert replace(paper, **{name: getattr(cfg, name) for name in PAPER_VALUES}) == cfg
     weights = (paper.w_s_s, paper.w_a_s, paper.w_theta_s_s, paper.w_s_r, paper.w_a_r,
                paper.w_theta_s_theta_s, paper.w_theta_r_theta_r, paper.w_s_o)
@@ -257,6 +258,19 @@ def test_config_defaults_are_the_appendix_values_but_the_structure_recipes() -> 
     # D.4's 40 latent change factors, split between θ^s and θ^r; never the spec's 1 and 2 names
     assert model.dims.state_dim == 40 and (model.dims.theta_s_dim, model.dims.theta_r_dim) == (
         20, 20)
+
+
+def test_the_theta_s_kl_takes_its_own_weight_once_the_mask_warm_up_is_over() -> None:
+    model = make_model(False, k_kl=0.05, k_kl_theta_s=0.5, mask_warmup_steps=3)
+    model.train()
+    terms = fnvae_loss(model, make_batch(False)).terms
+    assert terms["kl_theta_s"] > 0 and terms["kl_theta_r"] > 0
+    totals = []
+    for step in (0, 3):  # inside the warm-up (θ^s at k_kl), then after it (at k_kl_theta_s)
+        model.anneal(step)
+        totals.append(weighted_total(terms, model))
+    moved = totals[1] - totals[0]
+    torch.testing.assert_close(moved, (0.5 - 0.05) * terms["kl_theta_s"])  # θ^r's stays
 
 
 def test_repr_lists_parts_and_parameter_counts() -> None:
