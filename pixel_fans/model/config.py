@@ -113,8 +113,8 @@ class FNVAEConfig:
     warm-up θ^s learns at `k_kl`). At `k_kl`'s 0.05 the information θ is given is priced at a
     sixteenth of the likelihood it buys, and the posterior, which has seen its segment's
     transitions, bought a spare θ^s dimension to explain a state's noise there: C^{θs→s} 0.67
-    on three generated processes, 1.00 with this (docs/structure.md, session 34). At 0.5 from
-    the first update θ^s was not found under continuous change (|r| 0.27)."""
+    on `small` 1 and 8, 1.00 with this (docs/structure.md, session 34). At 0.5 from the first
+    update θ^s was not found under continuous change (|r| 0.27)."""
     k_sparse: float = 0.5
     """k4: weight of the sparsity term (D.4: 0.1). 0.5 after the mask warm-up is the structure
     recipe's, measured over 20 generated processes (docs/structure.md); 0.1 left proxy edges on
