@@ -199,23 +199,24 @@ def mate_terms(model: FNVAE, batch: dict[str, torch.Tensor], theta_s: torch.Tens
 
 
 def weighted_total(terms: dict[str, torch.Tensor], model: FNVAE) -> torch.Tensor:
-    """k1·rec + k2·pred + k3·KL + k4·sparse + k5·smooth over the terms present (θ^s's KL by
-    `kl_weight`)."""
+    """k1·rec + k2·pred + k3·KL + k4·sparse + k5·smooth over the terms present (each KL at
+    its `kl_weight`)."""
     cfg = model.config
     groups = {
-        "rec": cfg.k_rec, "pred": cfg.k_pred, "kl": cfg.k_kl,
+        "rec": cfg.k_rec, "pred": cfg.k_pred,
         "sparse": cfg.k_sparse, "smooth": cfg.k_smooth, "mask": 1.0,  # weighted inside
     }
     total = next(iter(terms.values())).new_zeros(())
     for name, value in terms.items():
-        weight = kl_weight(model, "theta_s") if name == "kl_theta_s" else groups[name.split("_")[0]]
+        group, _, variable = name.partition("_")
+        weight = kl_weight(model, variable) if group == "kl" else groups[group]
         total = total + weight * value
     return total
 
 
 def kl_weight(model: FNVAE, name: str) -> float:
-    """k3 of the KL of θ group `name`: `k_kl_theta_s` for θ^s once the mask warm-up is over
-    (during it θ^s learns at `k_kl`, as θ^r does), else `k_kl`."""
+    """k3 of the KL of variable `name` (`theta_s`, `theta_r`, `s`): `k_kl_theta_s` for θ^s once
+    the mask warm-up is over (during it θ^s learns at `k_kl`, as θ^r does), else `k_kl`."""
     cfg = model.config
     if name == "theta_s" and not bool(model.masks.warming_up):
         return cfg.k_kl_theta_s
