@@ -21,8 +21,11 @@ episodes, the FN-VAE fitted, the graph fixed), then scores
 and prints one row per process, then per size and mask the mean and the worst over processes.
 The goal (issue 21): mean F1 ≥ 0.9 and worst ≥ 0.8 on s→s, a→s, θ^s→s and s→r.
 
-`--out DIR` also writes DIR/scores.json (every score and the train flags), DIR/report.txt (what
-was printed) and DIR/summary.md (the goal's masks per size, the table the README shows);
+`--out DIR` also writes DIR/scores.json (every score and the train flags), DIR/report.txt (the
+table) and DIR/summary.md (the goal's masks per size, the table the README shows), again after
+each process, so a bench stopped part-way keeps what it scored: run with the same `--out` and
+train flags, it scores only the processes DIR lacks (a whole table is about two hours on two
+cores), and with other `--sizes` or more `--processes` it adds them to the table.
 `--rewrite DIR` writes the last two again from scores.json, with no training.
 """
 
@@ -215,9 +218,22 @@ def format_markdown(scores: list[ProcessScore], argv: tuple[str, ...]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def table_order(score: ProcessScore) -> tuple[int, int]:
+    """Where a process's row goes: by size (small first), then process seed."""
+    return list(SIZES).index(score.size), score.process_seed
+
+
+def read_scores(out: Path) -> tuple[tuple[str, ...], list[ProcessScore]]:
+    """The train flags and the scores of `out`/scores.json."""
+    saved = json.loads((out / "scores.json").read_text())
+    return tuple(saved["train_flags"]), [ProcessScore(**score) for score in saved["scores"]]
+
+
 def write_results(scores: list[ProcessScore], argv: tuple[str, ...], out: Path) -> None:
-    """DIR/scores.json, report.txt and summary.md (see the module docstring)."""
+    """DIR/scores.json, report.txt and summary.md (see the module docstring), the rows in
+    `table_order`."""
     out.mkdir(parents=True, exist_ok=True)
+    scores = sorted(scores, key=table_order)
     saved = {"train_flags": list(argv), "scores": [asdict(score) for score in scores]}
     (out / "scores.json").write_text(json.dumps(saved, indent=1) + "\n")
     rewrite_results(out)
@@ -225,9 +241,7 @@ def write_results(scores: list[ProcessScore], argv: tuple[str, ...], out: Path) 
 
 def rewrite_results(out: Path) -> None:
     """report.txt and summary.md of `out` from its scores.json."""
-    saved = json.loads((out / "scores.json").read_text())
-    scores = [ProcessScore(**score) for score in saved["scores"]]
-    argv = tuple(saved["train_flags"])
+    argv, scores = read_scores(out)
     (out / "report.txt").write_text(format_report(scores, argv) + "\n")
     (out / "summary.md").write_text(format_markdown(scores, argv))
 
@@ -251,18 +265,29 @@ def main(argv: list[str] | None = None) -> str:
                          "that --out wrote")
         rewrite_results(args.rewrite)
         return (args.rewrite / "report.txt").read_text()
-    jobs = [(size, seed) for size in args.sizes for seed in range(args.processes)]
     flags = tuple(args.train)
-    print("\n".join(report_header(len(jobs), flags)), flush=True)
-    scores = []
+    scores: list[ProcessScore] = []
+    if args.out is not None and (args.out / "scores.json").is_file():
+        kept_flags, scores = read_scores(args.out)
+        if kept_flags != flags:
+            parser.error(f"--out {args.out} holds scores made with the train flags "
+                         f"'{' '.join(kept_flags)}'; give those flags to go on with it, or "
+                         "another --out")
+    done = {(score.size, score.process_seed) for score in scores}
+    jobs = [(size, seed) for size in args.sizes for seed in range(args.processes)
+            if (size, seed) not in done]
+    print("\n".join(report_header(len(scores) + len(jobs), flags)), flush=True)
+    for score in sorted(scores, key=table_order):
+        print(format_row(score), flush=True)
     with ProcessPoolExecutor(max_workers=max(args.workers, 1)) as pool:
         # each row as soon as it and those before it are scored: a long bench shows its progress
         for score in pool.map(score_process, *zip(*jobs, strict=True), [flags] * len(jobs)):
             scores.append(score)
             print(format_row(score), flush=True)
+            if args.out is not None:
+                write_results(scores, flags, args.out)
+    scores.sort(key=table_order)
     print("\n".join(format_summary(scores)), flush=True)
-    if args.out is not None:
-        write_results(scores, flags, args.out)
     return format_report(scores, flags)
 
 

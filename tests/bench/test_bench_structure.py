@@ -3,13 +3,15 @@ system whose graph is known, and the benchmark end to end with a tiny budget (re
 
 from __future__ import annotations
 
+import json
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from pixel_fans.bench.ci_baseline import ci_baseline, f1_score, mask_f1
-from pixel_fans.bench.structure import SHOWN_MASKS, main, score_process
+from pixel_fans.bench.structure import SHOWN_MASKS, ProcessScore, main, score_process
 from pixel_fans.envs import make_env
 from pixel_fans.envs.generated import CHANGES, GeneratedFNMDP, uncontrollable_states
 
@@ -111,6 +113,31 @@ def test_tiny_benchmark_scores_every_process_and_prints_the_table(
     assert lines[4] == "small (2 processes): mean / worst, FN-VAE | CI test"
     assert [line.split()[0] for line in lines[5:10]] == list(SHOWN_MASKS)
     assert lines[-1].startswith("  s_min exact")
+
+
+def test_a_bench_goes_on_from_the_scores_its_out_folder_holds(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    """A stopped bench keeps its rows: run again, it scores only the processes not yet scored
+    (a kept row, recognisable by its seconds, is not recomputed), and refuses other flags."""
+    flags = ["--", "--preset", "debug"]
+    kept = ProcessScore("small", "within_episode", 1, dict.fromkeys(SHOWN_MASKS, 0.5),
+                        dict.fromkeys(SHOWN_MASKS, 1.0), 0.1, 0.2, 0.3, False, 4321.0)
+    (tmp_path / "scores.json").write_text(json.dumps(
+        {"train_flags": flags[1:], "scores": [asdict(kept)]}))
+    report = main(["--processes", "2", "--sizes", "small", "--workers", "1",
+                   "--out", str(tmp_path), *flags])
+    saved = json.loads((tmp_path / "scores.json").read_text())["scores"]
+    assert [(score["process_seed"], score["seconds"] == 4321.0) for score in saved] == [
+        (0, False), (1, True)]  # process 0 scored now, its row before the kept one
+    assert report.splitlines()[0].startswith("generated_fnmdp: 2 processes")
+    assert (tmp_path / "report.txt").read_text() == report + "\n"
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as failure:
+        main(["--processes", "3", "--sizes", "small", "--out", str(tmp_path), "--",
+              "--preset", "cpu"])
+    assert failure.value.code == 2
+    assert "made with the train flags '--preset debug'" in capsys.readouterr().err
+    assert len(json.loads((tmp_path / "scores.json").read_text())["scores"]) == 2
 
 
 def test_scores_come_from_the_trainers_initialisation() -> None:
