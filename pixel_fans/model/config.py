@@ -45,8 +45,10 @@ class FNVAEConfig:
     """Hidden units of each inference LSTM (D.4: 256)."""
     cf_dynamics_hidden: int = 512
     """Width of the 2-layer CF dynamics networks p_γ^s, p_γ^r, one per θ dimension (D.4: 512)."""
-    dynamics_hidden: int = 128
-    """Width of the 2-layer factored state dynamics, per state dimension (D.4's 512 is one net)."""
+    dynamics_hidden: int = 256
+    """Width of the 2-layer factored state dynamics, per state dimension (D.4's 512 is one net;
+    at 128 a θ^s dimension made up for the network's misfit of a child θ^s does not drive,
+    docs/paper_map.md departure 4)."""
     decoder_hidden: int = 512
     """Width of the 2-layer reward decoders and one-step predictors (D.4: 512)."""
     mixed_theta_encoder: bool = False

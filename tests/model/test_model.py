@@ -249,6 +249,7 @@ def test_config_defaults_are_the_appendix_values_but_the_structure_recipes() -> 
     assert (cfg.w_s_r, cfg.w_a_r) == (0.3, 0.3)  # the recipe's reward masks'; the rest D.4's
     assert cfg.latent_dim == 40 and cfg.lstm_hidden == 256 and cfg.inference_hidden == 256
     assert cfg.cf_dynamics_hidden == 512 and cfg.decoder_hidden == 512
+    assert cfg.dynamics_hidden == 256  # per state dimension (departure 4)
     assert cfg.cnn_filters == (32, 64, 128, 256, 256) and cfg.cnn_kernels == (5, 3, 3, 3, 4)
     with pytest.raises(ValueError, match="smoothness"):
         FNVAEConfig(smoothness="wiggly")
