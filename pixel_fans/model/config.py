@@ -47,8 +47,8 @@ class FNVAEConfig:
     """Width of the 2-layer CF dynamics networks p_γ^s, p_γ^r, one per θ dimension (D.4: 512)."""
     dynamics_hidden: int = 256
     """Width of the 2-layer factored state dynamics, per state dimension (D.4's 512 is one net;
-    at 128 a θ^s dimension made up for the network's misfit of a child θ^s does not drive,
-    docs/paper_map.md departure 4)."""
+    at 128 a θ^s dimension also reached a child it does not drive, making up for that child
+    network's misfit: docs/paper_map.md, departure 4)."""
     decoder_hidden: int = 512
     """Width of the 2-layer reward decoders and one-step predictors (D.4: 512)."""
     mixed_theta_encoder: bool = False
