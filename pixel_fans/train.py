@@ -34,7 +34,7 @@ def run(config: TrainConfig, **options: Any) -> dict[str, float]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     try:
-        with stop_at_once():  # a signal before training (torch's import included): one line
+        with stop_at_once("pixel_fans.train"):  # before training, torch's import included
             return _main(argv)
     except StoppedAtOnce as interrupt:
         return _fail(str(interrupt), interrupt.exit_code)

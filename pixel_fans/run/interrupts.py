@@ -1,4 +1,4 @@
-"""SIGINT / SIGTERM: before training, a stop at once; during it, a request to stop at the end of
+"""SIGINT / SIGTERM: before training, an exit at once; during it, a request to stop at the end of
 the step in flight; a second one while that request is pending, a stop at once.
 
 Each ends `python -m pixel_fans.train` with one line that says which signal came and when, and
@@ -7,9 +7,11 @@ exit status 128 + the signal (130, 143).
 
 from __future__ import annotations
 
+import os
 import signal
+import sys
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from types import FrameType
 
 EXIT_CODES = {signal.SIGINT: 130, signal.SIGTERM: 143}
@@ -24,43 +26,43 @@ class RunInterrupted(Exception):
 
 
 class StoppedAtOnce(Exception):
-    """A signal that could not wait for a checkpoint: during set-up (`stop_at_once`) or a second
-    one while the first one's was pending (`stop_on_signals`)."""
+    """A second signal while the first one's stop was pending (`stop_on_signals`): no new
+    checkpoint."""
 
-    def __init__(self, sig: signal.Signals, pending: bool) -> None:
-        what = ("a second time: stopped at once, without a new checkpoint (the last one "
-                "written is kept)") if pending else (
-            "during set-up, before training started: nothing to resume; run the same command "
-            "again")
-        super().__init__(f"{sig.name} {what}")
+    def __init__(self, sig: signal.Signals) -> None:
+        super().__init__(f"{sig.name} a second time: stopped at once, without a new checkpoint "
+                         "(the last one written is kept)")
         self.exit_code = EXIT_CODES[sig]
 
 
-_SET_UP_SIGNALS: list[signal.Signals] = []
-"""The signals `stop_at_once` received. Library code can swallow the exception a handler raises
-(numpy's lazy attribute import turns it into an AttributeError and carries on, with
-`numpy.matrix` then missing), so training does not start after one (`stop_on_signals`)."""
+_SET_UP_STOP = ("during set-up, before training started: nothing to resume; run the same "
+                "command again")
 
 
 @contextmanager
-def stop_at_once() -> Iterator[None]:
-    """Within the block, SIGINT / SIGTERM raise `StoppedAtOnce` (restored after): so that a
-    signal during set-up ends the command with its message, not a traceback or silence, even
-    where the exception was swallowed (see `_SET_UP_SIGNALS`)."""
-    def handler(signum: int, frame: FrameType | None) -> None:
-        _SET_UP_SIGNALS.append(signal.Signals(signum))
-        raise StoppedAtOnce(signal.Signals(signum), pending=False)
+def stop_at_once(program: str) -> Iterator[None]:
+    """Within the block, SIGINT / SIGTERM end the process (handlers restored after): one line
+    `<program>: SIGTERM during set-up, ...` on stderr and exit status 128 + the signal.
 
-    _SET_UP_SIGNALS.clear()
+    The handler raises nothing. Set-up imports torch and the simulators and builds their objects:
+    an exception raised into Python that C++ called (pybind11) aborts the process with a C++
+    trace (torch's import did so), and library code swallows others (numpy's lazy attribute
+    import turned one into an AttributeError and the run went on). Set-up holds nothing to save:
+    the run folder has no checkpoint yet, its lock is a `flock` the process's end frees, and the
+    update worker ends when its pipe closes.
+    """
+    def handler(signum: int, frame: FrameType | None) -> None:
+        sig = signal.Signals(signum)
+        with suppress(Exception):  # a write the signal interrupted cannot be flushed
+            sys.stdout.flush()
+            sys.stderr.flush()
+        os.write(2, f"{program}: {sig.name} {_SET_UP_STOP}\n".encode())
+        os._exit(EXIT_CODES[sig])
+
     previous = {sig: signal.signal(sig, handler) for sig in EXIT_CODES}
     try:
         yield
-    except Exception as error:
-        if _SET_UP_SIGNALS and not isinstance(error, StoppedAtOnce):
-            raise StoppedAtOnce(_SET_UP_SIGNALS[0], pending=False) from error
-        raise
     finally:
-        _SET_UP_SIGNALS.clear()
         for sig, old in previous.items():
             signal.signal(sig, old)
 
@@ -82,14 +84,12 @@ def stop_on_signals() -> Iterator[StopRequest]:
     A second signal raises `StoppedAtOnce`, for a user who does not want to wait for the
     checkpoint.
     """
-    if _SET_UP_SIGNALS:  # its StoppedAtOnce was swallowed on the way
-        raise StoppedAtOnce(_SET_UP_SIGNALS[0], pending=False)
     request = StopRequest()
     previous = {sig: signal.getsignal(sig) for sig in EXIT_CODES}
 
     def handler(signum: int, frame: FrameType | None) -> None:
         if request.signal is not None:
-            raise StoppedAtOnce(signal.Signals(signum), pending=True)
+            raise StoppedAtOnce(signal.Signals(signum))
         request.signal = signal.Signals(signum)
 
     for sig in EXIT_CODES:

@@ -524,43 +524,46 @@ def run(config: TrainConfig, *, stop_after: int | None = None,
     except MemoryError as error:  # numpy refuses arrays beyond the address space at once
         raise UsageError(f"the run does not fit in memory ({error}); lower --replay-size or "
                          "--image-size") from error
-    lock: RunFolderLock | None = None
-    try:
-        check_fits(config, trainer.spec, trainer.replay.nbytes)
-        check_rendering(trainer.spec)
-        try:  # taken before anything is written, and the folder checked again under it
-            lock = RunFolderLock(run_dir)
-        except (RunFolderBusy, OSError) as error:
-            raise UsageError(str(error)) from error
-        check_folder(run_dir, fresh=not resuming)
-        state = None
-        if resuming:
-            state, path = load_latest(run_dir, foreign_check(run_dir, config))
-            stored_id = (state.get("identity") or {}).get("run_id")
-            if stored_id:  # checkpoints/index.json lost: the run's id is in its checkpoints
-                trainer.identity = dataclasses.replace(trainer.identity, run_id=stored_id)
-            check_resume_budget(config, run_dir, state)
-            if resume_overrides:
+    with contextlib.ExitStack() as signals:
+        lock: RunFolderLock | None = None
+        try:
+            check_fits(config, trainer.spec, trainer.replay.nbytes)
+            check_rendering(trainer.spec)
+            try:  # taken before anything is written, and the folder checked again under it
+                lock = RunFolderLock(run_dir)
+            except (RunFolderBusy, OSError) as error:
+                raise UsageError(str(error)) from error
+            check_folder(run_dir, fresh=not resuming)
+            state = None
+            if resuming:
+                state, path = load_latest(run_dir, foreign_check(run_dir, config))
+                stored_id = (state.get("identity") or {}).get("run_id")
+                if stored_id:  # checkpoints/index.json lost: the run's id is in its checkpoints
+                    trainer.identity = dataclasses.replace(trainer.identity, run_id=stored_id)
+                check_resume_budget(config, run_dir, state)
+                if resume_overrides:
+                    save_config(config, run_dir)
+                if state.get("mid_episode"):
+                    warnings.warn(f"{path.name} was written mid-episode: that episode restarts",
+                                  stacklevel=2)
+            else:
                 save_config(config, run_dir)
-            if state.get("mid_episode"):
-                warnings.warn(f"{path.name} was written mid-episode: that episode restarts",
-                              stacklevel=2)
-        else:
-            save_config(config, run_dir)
-        record_provenance(run_dir, command, resumed=resuming)
-        sinks = [sink_factory(config, trainer.spec, run_dir, trainer.agent.acting_model,
-                              state.get("recording_id") if state else None)
-                 if sink_factory else None,
-                 TensorBoardSink(run_dir) if config.run.tensorboard else None]
-        trainer.logger = RunLogger(run_dir, config.run.total_steps, combined(sinks),
-                                   append=resuming)
-        options = f" [{config.env.task_options}]" if config.env.task_options else ""
-        print(f"pixel_fans: {config.env.task}{options} "
-              f"({'pixels' if trainer.spec.pixels else 'symbolic'}), "
-              f"method {config.method}, preset {config.preset}, device {device}, "
-              f"{config.run.init_episodes} init episodes + {config.run.total_steps} steps, "
-              f"run dir {run_dir}", flush=True)
-        with stop_on_signals() as stop:
+            record_provenance(run_dir, command, resumed=resuming)
+            sinks = [sink_factory(config, trainer.spec, run_dir, trainer.agent.acting_model,
+                                  state.get("recording_id") if state else None)
+                     if sink_factory else None,
+                     TensorBoardSink(run_dir) if config.run.tensorboard else None]
+            trainer.logger = RunLogger(run_dir, config.run.total_steps, combined(sinks),
+                                       append=resuming)
+            options = f" [{config.env.task_options}]" if config.env.task_options else ""
+            print(f"pixel_fans: {config.env.task}{options} "
+                  f"({'pixels' if trainer.spec.pixels else 'symbolic'}), "
+                  f"method {config.method}, preset {config.preset}, device {device}, "
+                  f"{config.run.init_episodes} init episodes + {config.run.total_steps} steps, "
+                  f"run dir {run_dir}", flush=True)
+            # entered here and left after trainer.close(): a signal while the run
+            # closes is a second one of `stop_on_signals`, not one of set-up
+            stop = signals.enter_context(stop_on_signals())
             if state is not None:
                 trainer.restore(state)
             else:
@@ -586,14 +589,14 @@ def run(config: TrainConfig, *, stop_after: int | None = None,
             print(f"pixel_fans: done, {trainer.step} env steps; {shown}; run dir {run_dir}",
                   flush=True)
             return summary
-    except OSError as error:
-        if error.errno not in UNWRITABLE:
-            raise
-        raise UsageError(unwritable_message(run_dir, error)) from error
-    finally:
-        trainer.close()
-        if lock is not None:
-            lock.release()
+        except OSError as error:
+            if error.errno not in UNWRITABLE:
+                raise
+            raise UsageError(unwritable_message(run_dir, error)) from error
+        finally:
+            trainer.close()
+            if lock is not None:
+                lock.release()
 
 
 UNWRITABLE = (errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS, errno.EACCES, errno.EPERM)

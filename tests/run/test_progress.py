@@ -4,7 +4,6 @@ signalled while they collect random episodes, fit the initial model and evaluate
 from __future__ import annotations
 
 import io
-import os
 import signal
 import subprocess
 import sys
@@ -14,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from pixel_fans.run.checkpoint import checkpoint_paths, load_latest
-from pixel_fans.run.interrupts import StoppedAtOnce, stop_at_once, stop_on_signals
+from pixel_fans.run.interrupts import stop_at_once
 from pixel_fans.run.progress import PhaseProgress, format_duration
 
 SYMBOLIC = "half_cheetah_wind_aep"
@@ -142,26 +141,47 @@ def test_a_signal_during_set_up_says_so_in_one_line(tmp_path: Path, sig: signal.
     assert "run the same command again" in stderr  # set-up or initialisation: nothing to resume
 
 
-def _swallowed_signal() -> None:
-    """A real SIGTERM whose `StoppedAtOnce` library code catches, as numpy's lazy attribute
-    import did once (it became an AttributeError, and the run went on into training)."""
-    try:
-        os.kill(os.getpid(), signal.SIGTERM)
-        time.sleep(1.0)  # the handler runs here
-    except Exception:
-        pass
+SET_UP_PROBE = """
+import os, signal, sys, time
+from pixel_fans.run.interrupts import stop_at_once
 
 
-def test_a_set_up_signal_that_library_code_swallowed_still_stops_the_command() -> None:
-    with pytest.raises(StoppedAtOnce, match="SIGTERM during set-up"), stop_at_once():
-        _swallowed_signal()
-        with stop_on_signals():  # training does not start
-            raise AssertionError("training started after a set-up signal")
-    with pytest.raises(StoppedAtOnce, match="SIGTERM during set-up"), stop_at_once():
-        _swallowed_signal()
-        raise AttributeError("module 'numpy' has no attribute 'matrix'")  # what it broke
-    with stop_at_once(), stop_on_signals() as stop:  # a later command starts clean
-        assert not stop
+class Dropped:
+    def __del__(self):  # what is raised here is printed and dropped, as C++ that called Python
+        os.kill(os.getpid(), signal.SIGTERM)  # drops it or aborts (torch's import did)
+        time.sleep(5)
+
+
+with stop_at_once("probe"):
+    print("written before the signal")  # stdout is a pipe: still in its buffer
+    if sys.argv[1] == "caught":
+        try:  # library code that catches it (numpy's lazy attribute import did)
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(5)
+        except BaseException:
+            pass
+    else:
+        Dropped()
+print("went on after the signal")
+"""
+
+
+@pytest.mark.parametrize("where", ["caught", "dropped"])
+def test_a_set_up_signal_ends_the_process_where_no_exception_would_reach_the_command(
+        where: str) -> None:
+    done = subprocess.run([sys.executable, "-c", SET_UP_PROBE, where], capture_output=True,
+                          stdin=subprocess.DEVNULL, timeout=120)
+    assert done.returncode == 143, done.stderr
+    assert done.stdout.decode() == "written before the signal\n"
+    assert done.stderr.decode() == ("probe: SIGTERM during set-up, before training started: "
+                                    "nothing to resume; run the same command again\n")
+
+
+def test_set_up_handlers_are_restored_after_the_block() -> None:
+    before = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    with stop_at_once("probe"):
+        assert signal.getsignal(signal.SIGTERM) is not before[signal.SIGTERM]
+    assert {sig: signal.getsignal(sig) for sig in before} == before
 
 
 def test_a_second_signal_stops_at_once_with_its_own_message(tmp_path: Path) -> None:
