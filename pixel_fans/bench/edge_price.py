@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pixel_fans.bench.factor_response import run_dirs, runs_parser
+from pixel_fans.bench.factor_response import runs_named_or_inside, runs_parser
 from pixel_fans.model.config import FNVAEConfig
 from pixel_fans.run.checkpoint import NoCheckpoint
 from pixel_fans.run.loop import restore_trainer
@@ -131,9 +131,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.top < 0:
         parser.error("--top must be >= 0")
     try:
-        named = [run for run in args.runs if (run / "config.json").is_file()]
-        runs = named + [run for run in run_dirs([p for p in args.runs if p not in named])
-                        if load_config(run).method == "fans"]
+        runs = runs_named_or_inside(args.runs, ("fans",))
         if not runs:
             raise RunDirError(f"no FANS-RL run in {' '.join(map(str, args.runs))}")
         results = [edge_price(run) for run in runs]

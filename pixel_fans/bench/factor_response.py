@@ -34,7 +34,7 @@ from pixel_fans.agent.perception import Perception, change_point
 from pixel_fans.envs.base import NonStationaryEnv
 from pixel_fans.run.checkpoint import NoCheckpoint
 from pixel_fans.run.evaluation import theta_vector, to_env_action
-from pixel_fans.run.restore import LoadedRun, RunDirError, load
+from pixel_fans.run.restore import LoadedRun, RunDirError, load, load_config
 
 
 @dataclass(frozen=True)
@@ -63,6 +63,14 @@ def run_dirs(paths: list[Path]) -> list[Path]:
             raise RunDirError(f"{path} is no run directory and holds none")
         found += inside
     return found
+
+
+def runs_named_or_inside(paths: list[Path], methods: tuple[str, ...]) -> list[Path]:
+    """Each path that is a run directory, whatever its method (the tool refuses it with its
+    reason), then the runs of `methods` inside the other paths (folders of runs)."""
+    named = [path for path in paths if (path / "config.json").is_file()]
+    inside = run_dirs([path for path in paths if path not in named])
+    return named + [run for run in inside if load_config(run).method in methods]
 
 
 def runs_parser(module: str, description: str | None, runs_help: str) -> argparse.ArgumentParser:

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from pixel_fans.bench.factor_response import run_dirs, runs_parser
+from pixel_fans.bench.factor_response import runs_named_or_inside, runs_parser
 from pixel_fans.run.checkpoint import NoCheckpoint
 from pixel_fans.run.loop import restore_trainer
 from pixel_fans.run.restore import RunDirError, load_config
@@ -97,9 +97,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.samples < 2:
         parser.error("--samples must be >= 2 (a shuffle needs two steps)")
     try:
-        named = [run for run in args.runs if (run / "config.json").is_file()]
-        runs = named + [run for run in run_dirs([p for p in args.runs if p not in named])
-                        if load_config(run).method in THETA_METHODS]
+        runs = runs_named_or_inside(args.runs, THETA_METHODS)
         if not runs:
             raise RunDirError(f"no FANS-RL or Oracle run in {' '.join(map(str, args.runs))}")
         results = [theta_use(run, args.samples, args.seed) for run in runs]
