@@ -7,7 +7,8 @@ the θ^s each step acted with, predict every transition its replay holds. The sh
 state's residual (in the model's normalised units) that the true θ^s factors explain, fitted by
 least squares on the factors of the transition's two steps and their squares, is at most what an
 edge from a θ^s that knew the factors could buy per step in the Gaussian likelihood:
-−½ log(1 − R²) nats.
+−½ log(1 − R²) nats. (The fit is linear and quadratic in each factor, so a factor that acts
+otherwise, such as the index of a disabled joint, is underrated.)
 
 An edge pays k4·w3 per update in the loss (`GraphMasks.sparsity`), against the likelihood terms
 weighted k1 that read the dynamics masks: `rec_dyn`, and `rec_dyn_mates` with segment mates,
