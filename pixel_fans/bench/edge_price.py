@@ -31,6 +31,7 @@ import torch
 from pixel_fans.bench.factor_response import runs_named_or_inside, runs_parser
 from pixel_fans.model.config import FNVAEConfig
 from pixel_fans.run.checkpoint import NoCheckpoint
+from pixel_fans.run.config import observes_pixels
 from pixel_fans.run.loop import restore_trainer
 from pixel_fans.run.restore import RunDirError, load_config
 
@@ -89,13 +90,13 @@ def edge_price(run_dir: Path) -> EdgePrice:
     if config.method != "fans":  # refused before the whole run is rebuilt
         raise RunDirError(f"{run_dir} is a {config.method} run without a FANS-RL model; pass "
                           "fans runs")
+    if observes_pixels(config.env):
+        raise RunDirError(f"{run_dir} is a pixel run, whose states are inferred: pass "
+                          "symbolic runs")
     trainer, checkpoint = restore_trainer(run_dir, device="cpu")
     try:
         spec, model, replay = trainer.spec, trainer.agent.model, trainer.replay
         assert model is not None
-        if spec.pixels:
-            raise RunDirError(f"{run_dir} is a pixel run, whose states are inferred: pass "
-                              "symbolic runs")
         if not spec.theta_s_names:
             raise RunDirError(f"{run_dir}: {spec.task} has no true θ^s factor to price")
         step = replay.stored("step")
