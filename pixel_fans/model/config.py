@@ -117,6 +117,10 @@ class FNVAEConfig:
     transitions, bought a spare θ^s dimension to explain a state's noise there: C^{θs→s} 0.67
     on `small` 1 and 8, 1.00 with this (docs/structure.md, session 34). At 0.5 from the first
     update θ^s was not found under continuous change (|r| 0.27)."""
+    k_kl_policy: float = 0.5
+    """k3 of every KL once the graph is fixed (the policy phase; D.4's 0.5). The structure
+    recipe's `k_kl` serves the graph search: 0.5 after it raised the cheetah wind check's mean
+    evaluation return by 5.0 ± 1.6 over 0.05 (four seeds; docs/learning_check.md, session 39)."""
     k_sparse: float = 0.5
     """k4: weight of the sparsity term (D.4: 0.1). 0.5 after the mask warm-up is the structure
     recipe's, measured over 20 generated processes (docs/structure.md); 0.1 left proxy edges on

@@ -14,11 +14,11 @@ s_{t-1}, a_{t-1}, θ^s; C) and `pred_dyn` −log p_α2(s_{t+1} | s_t, a_t, θ^s)
 Both: `rec_rw` −log p_β1(r_t | s_t, a_t, θ^r; c), `pred_rw` −log p_β2(r_{t+1} | s_t, a_t, a_{t+1},
 θ^r), `kl_theta_s`, `kl_theta_r` (Eq. A5/A11), `sparse` (Eq. A6/A12), `smooth` (Eq. A7/A13, or
 the MA / EMA variants of C.5); k3' is `k_kl_theta_s` (k3 during the mask warm-up), k3
-`k_kl`. For the masks that learn by the contrast gradient (by default c^{s→r} and c^{a→r},
-`FNVAEConfig.reward_mask_gradient`), `mask_contrast` (value 0) carries their gradient from the
-rec and KL terms that read them (`GraphMasks.contrast_surrogate`; with `paired_contrast`, from
-the reward head scored with each edge forced on and off: `paired_reward_gaps`), already
-weighted.
+`k_kl`, and once the graph is fixed both are `k_kl_policy`. For the masks that learn by the
+contrast gradient (by default c^{s→r} and c^{a→r}, `FNVAEConfig.reward_mask_gradient`),
+`mask_contrast` (value 0) carries their gradient from the rec and KL terms that read them
+(`GraphMasks.contrast_surrogate`; with `paired_contrast`, from the reward head scored with each
+edge forced on and off: `paired_reward_gaps`), already weighted.
 
 Scales: likelihood terms sum over the dimensions of one step (pixels: k·H·W·3 values) and average
 over the steps they apply to (the reward terms skip an episode's final row, whose action and
@@ -215,9 +215,12 @@ def weighted_total(terms: dict[str, torch.Tensor], model: FNVAE) -> torch.Tensor
 
 
 def kl_weight(model: FNVAE, name: str) -> float:
-    """k3 of the KL of variable `name` (`theta_s`, `theta_r`, `s`): `k_kl_theta_s` for θ^s once
-    the mask warm-up is over (during it θ^s learns at `k_kl`, as θ^r does), else `k_kl`."""
+    """k3 of the KL of variable `name` (`theta_s`, `theta_r`, `s`): `k_kl_policy` for all once
+    the graph is fixed; before, `k_kl_theta_s` for θ^s once the mask warm-up is over (during it
+    θ^s learns at `k_kl`, as θ^r does), else `k_kl`."""
     cfg = model.config
+    if bool(model.masks.frozen):
+        return cfg.k_kl_policy
     if name == "theta_s" and not bool(model.masks.warming_up):
         return cfg.k_kl_theta_s
     return cfg.k_kl

@@ -402,7 +402,7 @@ def _build(cls: type, values: Mapping[str, Any], prefix: str = "") -> Any:
     its field's type, keys this version does not know skipped, missing ones at their
     defaults; a model section's missing values of `PAPER_VALUES` at those (a config saved
     before the field existed was trained so), a missing `reward_mask_gradient` at its
-    `mask_gradient`, a missing `k_kl_theta_s` at its `k_kl`."""
+    `mask_gradient`, a missing `k_kl_theta_s` or `k_kl_policy` at its `k_kl`."""
     hints = typing.get_type_hints(cls)
     kwargs: dict[str, Any] = {}
     if cls is FNVAEConfig:
@@ -420,8 +420,9 @@ def _build(cls: type, values: Mapping[str, Any], prefix: str = "") -> Any:
     if cls is FNVAEConfig:  # saved before the field existed: one value for all, then
         if "reward_mask_gradient" not in values:
             kwargs["reward_mask_gradient"] = kwargs["mask_gradient"]
-        if "k_kl_theta_s" not in values:
-            kwargs["k_kl_theta_s"] = kwargs["k_kl"]
+        for name in ("k_kl_theta_s", "k_kl_policy"):
+            if name not in values:
+                kwargs[name] = kwargs["k_kl"]
     return cls(**kwargs)
 
 

@@ -242,6 +242,7 @@ def test_config_defaults_are_the_appendix_values_but_the_structure_recipes() -> 
             cfg.mask_gradient, cfg.reward_mask_gradient, cfg.learning_rate) == (
         0.05, 0.5, 800, 16, "leave_one_out", "paired_contrast", 1e-3)
     assert cfg.k_kl_theta_s == paper.k_kl_theta_s == 0.5  # D.4's k3, after the mask warm-up
+    assert cfg.k_kl_policy == paper.k_kl_policy == 0.5  # and in the policy phase
     assert replace(paper, **{name: getattr(cfg, name) for name in PAPER_VALUES}) == cfg
     weights = (paper.w_s_s, paper.w_a_s, paper.w_theta_s_s, paper.w_s_r, paper.w_a_r,
                paper.w_theta_s_theta_s, paper.w_theta_r_theta_r, paper.w_s_o)
@@ -272,6 +273,21 @@ def test_the_theta_s_kl_takes_its_own_weight_once_the_mask_warm_up_is_over() -> 
         totals.append(weighted_total(terms, model))
     moved = totals[1] - totals[0]
     torch.testing.assert_close(moved, (0.5 - 0.05) * terms["kl_theta_s"])  # θ^r's stays
+
+
+def test_every_kl_takes_the_policy_phase_weight_once_the_graph_is_fixed() -> None:
+    model = make_model(True, k_kl=0.05, k_kl_theta_s=0.5, k_kl_policy=0.3, mask_warmup_steps=3)
+    model.train()
+    all_terms = fnvae_loss(model, make_batch(True)).terms
+    terms = {name: value for name, value in all_terms.items() if name.startswith("kl_")}
+    assert sorted(terms) == ["kl_s", "kl_theta_r", "kl_theta_s"]
+    model.anneal(3)
+    searching = weighted_total(terms, model)
+    model.freeze_graph()  # initialisation over: the policy phase
+    moved = weighted_total(terms, model) - searching
+    expected = (0.3 - 0.5) * terms["kl_theta_s"] + (0.3 - 0.05) * (
+        terms["kl_theta_r"] + terms["kl_s"])
+    torch.testing.assert_close(moved, expected)
 
 
 def test_repr_lists_parts_and_parameter_counts() -> None:

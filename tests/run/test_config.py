@@ -137,10 +137,11 @@ def test_paper_model_puts_back_the_appendix_values_and_flags_beside_it_win() -> 
 def test_a_saved_model_section_without_the_recipes_fields_reads_as_trained() -> None:
     saved = json.loads(preset_config("cpu", "half_cheetah_wind_aep").to_json())
     del saved["model"]["reward_mask_gradient"]  # saved when one gradient trained every mask
-    del saved["model"]["k_kl_theta_s"]  # and one KL weight every θ
+    del saved["model"]["k_kl_theta_s"]  # and one KL weight every θ, in both phases
+    del saved["model"]["k_kl_policy"]
     model = TrainConfig.from_json(json.dumps(saved)).model
     assert model.reward_mask_gradient == model.mask_gradient == "leave_one_out"
-    assert model.k_kl_theta_s == model.k_kl == 0.05
+    assert model.k_kl_theta_s == model.k_kl_policy == model.k_kl == 0.05
     for name in ("segment_mates", "mask_gradient"):
         del saved["model"][name]
     model = TrainConfig.from_json(json.dumps(saved)).model
