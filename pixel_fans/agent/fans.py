@@ -48,12 +48,11 @@ AGENT_PARTS = ("model", "sac", "inputs", "perception", "acting_model", "model_lo
 four)."""
 
 Method = Literal["fans", "sac", "oracle"]
-CriticTheta = Literal["acting", "held"]
 
 
 @dataclass(frozen=True)
 class PolicyConfig:
-    """What the policy sees and what its critics train on (FANS-RL's choices beside SAC's)."""
+    """What the policy sees (FANS-RL's choices beside SAC's)."""
 
     compact: bool = True
     """FANS-RL's policy sees s^min and θ^min (False: all of s and θ, the no-compact ablation)."""
@@ -62,15 +61,6 @@ class PolicyConfig:
     deviations of the initialisation data (0: off). Random episodes span a narrow range that
     learned gaits leave by up to 40 (a tipped-over cheetah), where critics diverged unclipped
     (docs/paper_map.md, departure 16)."""
-    standardize_theta: bool = False
-    """Standardise FANS-RL's inferred θ for the policy as the states and the Oracle's true θ are:
-    with the mean and std of the θ the initial model infers for the initialisation episodes,
-    fixed after them, then clipped to ±input_clip (False: θ as the model gives it; departure 16)."""
-    critic_theta: CriticTheta = "acting"
-    """The inferred θ FANS-RL's critics train on: acting (the θ each step was acted on with) or
-    held (for every step, the θ inferred at the last step of its change segment, Alg. A2's θ held
-    between change points, known only in hindsight; the actor keeps the θ it acts on: an
-    asymmetric actor-critic, docs/paper_map.md, departure 19). FANS-RL only."""
 
 
 @dataclass(frozen=True)
@@ -84,7 +74,7 @@ class AgentConfig:
     sac: SACConfig
     """SAC's hyper-parameters."""
     policy: PolicyConfig
-    """The policy's inputs and the θ its critics train on."""
+    """The policy's inputs."""
     overlap_model_updates: bool = False
     """Run policy learning's FN-VAE updates on their own thread, acting on a copy of the model
     synced at `sync_acting_model` (see the module docstring)."""
@@ -97,10 +87,6 @@ class AgentConfig:
     def uses_model(self, spec: EnvSpec) -> bool:
         """FANS-RL always has an FN-VAE; the baselines only on pixels, for the latent state."""
         return self.method == "fans" or spec.pixels
-
-    @property
-    def critics_on_held_theta(self) -> bool:
-        return self.method == "fans" and self.policy.critic_theta == "held"
 
 
 class PolicyNotStarted(RuntimeError):
@@ -161,15 +147,13 @@ class Agent:
 
     # --- learning ------------------------------------------------------------------------
 
-    def start_policy(self, states: np.ndarray, truths: np.ndarray,
-                     replay: ReplayBuffer) -> None:
+    def start_policy(self, states: np.ndarray, truths: np.ndarray) -> None:
         """Fit the policy inputs on the initialisation episodes' states `(N, ·)` and true θ
-        `(N, ·)` (and, with `standardize_theta`, the θ `replay` holds for them) and build SAC."""
+        `(N, ·)` and build SAC."""
         config, policy, d = self.config, self.config.policy, states.shape[1]
         state_index: tuple[int, ...] = tuple(range(d))
         theta_s_index: tuple[int, ...] = ()
         theta_r_index: tuple[int, ...] = ()
-        inferred_norm = None
         if config.method == "fans":
             assert self.model is not None
             graph = self.model.graph()
@@ -179,12 +163,9 @@ class Agent:
                 state_index = tuple(graph.s_min_indices) or state_index
                 theta_s_index = tuple(graph.theta_s_min_indices)
                 theta_r_index = tuple(graph.theta_r_min_indices)
-            if policy.standardize_theta:
-                inferred_norm = Standardizer.fit(np.concatenate(
-                    [replay.stored("theta_s"), replay.stored("theta_r")], axis=1))
         self.inputs = PolicyInputs(config.method, state_index, theta_s_index, theta_r_index,
                                    Standardizer.fit(states), Standardizer.fit(truths),
-                                   policy.input_clip, inferred_norm)
+                                   policy.input_clip)
         self.sac = SAC(self.inputs.input_dim, self.spec.action_dim, config.sac, self.device,
                        seed=derive_seed(self.seed, "sac"))
 
@@ -282,19 +263,15 @@ class Agent:
     def update_policy(self, replay: ReplayBuffer, rng: np.random.Generator) -> dict[str, float]:
         """One SAC update on a batch of `replay`'s transitions."""
         inputs, sac = self._policy()
-        held = self.config.critics_on_held_theta
-        batch = replay.sample_transitions(self.config.sac.batch_size, rng, held=held)
+        batch = replay.sample_transitions(self.config.sac.batch_size, rng)
         key = "latent_state" if self.spec.pixels else "obs"
 
-        def built(prefix: str, theta: str) -> np.ndarray:
-            return inputs(batch[f"{prefix}{key}"], batch.get(f"{prefix}{theta}theta_s"),
-                          batch.get(f"{prefix}{theta}theta_r"), batch[f"{prefix}theta_true"])
+        def built(prefix: str) -> np.ndarray:
+            return inputs(batch[f"{prefix}{key}"], batch.get(f"{prefix}theta_s"),
+                          batch.get(f"{prefix}theta_r"), batch[f"{prefix}theta_true"])
 
-        critic_now, critic_next = (built("", "held_"), built("next_", "held_")) if held else (
-            None, None)
-        return sac.update(SACBatch(built("", ""), batch["action"], batch["reward"],
-                                   built("next_", ""), batch["terminated"], critic_now,
-                                   critic_next))
+        return sac.update(SACBatch(built(""), batch["action"], batch["reward"], built("next_"),
+                                   batch["terminated"]))
 
     def relabel(self, replay: ReplayBuffer) -> None:
         """Re-infer the θ (and pixel latent states) of every kept slot of `replay` with the

@@ -12,10 +12,7 @@ the comparison the paper makes, without giving FANS a better image encoder. With
 FANS sees all of s and θ. States and true θ are standardised with statistics of the
 initialisation data (fixed after it, so that replayed inputs keep their meaning) and clipped to
 ±`input_clip` of them: random episodes cover a narrow band that learned gaits leave far behind.
-FANS-RL's inferred θ goes in as the model gives it, or (`standardize_theta`) standardised and
-clipped the same way, with the statistics of the θ the initial model infers for those episodes.
-With `critic_theta="held"` FANS-RL's critics get inputs built the same way from the θ held over
-each step's change segment (docs/paper_map.md, departure 19).
+FANS-RL's inferred θ goes in as the model gives it.
 """
 
 from __future__ import annotations
@@ -72,8 +69,6 @@ class PolicyInputs:
     """Standardisation of the true θ (the Oracle's extra input)."""
     input_clip: float
     """Standardised values are clipped to ±input_clip (0: not clipped)."""
-    inferred_norm: Standardizer | None = None
-    """Standardisation of FANS-RL's inferred [θ^s, θ^r] (`standardize_theta`); None: as given."""
 
     @property
     def input_dim(self) -> int:
@@ -85,12 +80,8 @@ class PolicyInputs:
         parts = [self._clipped(self.state_norm(state))[:, list(self.state_index)]]
         if self.method == "fans":
             assert theta_s is not None and theta_r is not None, "FANS inputs need inferred θ"
-            inferred = np.concatenate([theta_s, theta_r], axis=1).astype(np.float32)
-            if self.inferred_norm is not None:
-                inferred = self._clipped(self.inferred_norm(inferred))
-            theta_s_dim = np.asarray(theta_s).shape[1]
-            parts += [inferred[:, list(self.theta_s_index)],
-                      inferred[:, [theta_s_dim + i for i in self.theta_r_index]]]
+            parts += [np.asarray(theta_s, np.float32)[:, list(self.theta_s_index)],
+                      np.asarray(theta_r, np.float32)[:, list(self.theta_r_index)]]
         elif self.method == "oracle":
             parts.append(self._clipped(self.theta_norm(theta_true)))
         return np.concatenate(parts, axis=1).astype(np.float32)
@@ -105,9 +96,7 @@ class PolicyInputs:
                 "theta_s_index": list(self.theta_s_index),
                 "theta_r_index": list(self.theta_r_index),
                 "state_norm": self.state_norm.state_dict(),
-                "theta_norm": self.theta_norm.state_dict(),
-                "inferred_norm": (None if self.inferred_norm is None
-                                  else self.inferred_norm.state_dict())}
+                "theta_norm": self.theta_norm.state_dict()}
 
     @classmethod
     def from_state(cls, state: Mapping[str, object], input_clip: float) -> PolicyInputs:
@@ -118,10 +107,7 @@ class PolicyInputs:
             return tuple(int(v) for v in values)
 
         state_norm, theta_norm = state["state_norm"], state["theta_norm"]
-        inferred_norm = state.get("inferred_norm")  # absent from checkpoints saved before it
         assert isinstance(state_norm, Mapping) and isinstance(theta_norm, Mapping)
-        assert inferred_norm is None or isinstance(inferred_norm, Mapping)
         return cls(str(state["method"]), indices("state_index"), indices("theta_s_index"),
                    indices("theta_r_index"), Standardizer.from_state(state_norm),
-                   Standardizer.from_state(theta_norm), input_clip,
-                   None if inferred_norm is None else Standardizer.from_state(inferred_norm))
+                   Standardizer.from_state(theta_norm), input_clip)

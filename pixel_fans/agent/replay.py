@@ -282,7 +282,7 @@ class ReplayBuffer:
         return last[np.cumsum(starts) - 1]
 
     def sample_transitions(
-        self, batch_size: int, rng: np.random.Generator, held: bool = False
+        self, batch_size: int, rng: np.random.Generator
     ) -> dict[str, np.ndarray]:
         """`batch_size` transitions drawn uniformly (with replacement) from the complete ones.
 
@@ -291,8 +291,6 @@ class ReplayBuffer:
         (1 only for a true termination, for bootstrapping), theta_true / next_theta_true `(B, n)`
         and, when stored, theta_s / next_theta_s and theta_r / next_theta_r; index `(B,)` int64,
         the o_t slot's number in write order (0 = the first slot ever written), for logs and tests.
-        held: also held_theta_s / next_held_theta_s and held_theta_r / next_held_theta_r, the
-        inferred θ stored at the last slot of each step's change segment (`segment_ends`).
         """
         starts = self.transition_starts()
         if starts.size == 0:
@@ -315,13 +313,6 @@ class ReplayBuffer:
         }
         for key in self._thetas:
             batch[key], batch[f"next_{key}"] = arrays[key][now], arrays[key][nxt]
-        if held:
-            ends = self.segment_ends()
-            held_now, held_next = self._physical(ends[logical]), self._physical(ends[logical + 1])
-            for key in ("theta_s", "theta_r"):
-                if key in arrays:
-                    batch[f"held_{key}"] = arrays[key][held_now]
-                    batch[f"next_held_{key}"] = arrays[key][held_next]
         return batch
 
     def sample_sequences(

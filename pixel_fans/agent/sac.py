@@ -1,10 +1,8 @@
 """Soft actor-critic (Haarnoja et al. 2018, "SAC: algorithms and applications") on a vector input.
 
 The agent sees one vector per step and nothing else: FANS-RL feeds concat(s^min, θ^min), the SAC
-baseline the observation features, the Oracle the observation and the true θ. The critics may
-train on another vector of the same width (`SACBatch.critic_inputs`, an asymmetric actor-critic:
-FANS-RL's `--critic-theta held`). Actions are in [-1, 1] (a tanh-squashed Gaussian); the trainer
-rescales them to the env's bounds.
+baseline the observation features, the Oracle the observation and the true θ. Actions are in
+[-1, 1] (a tanh-squashed Gaussian); the trainer rescales them to the env's bounds.
 
 What D.4.2 fixes: 2 hidden layers of 256 for the actor and each critic, lr 3e-4, batch 256 (the
 buffer of 50,000 is `replay.py`'s). The rest is the paper's SAC: twin Q critics whose smaller value
@@ -84,11 +82,6 @@ class SACBatch:
     """`(B, input_dim)` agent inputs at o_{t+1}."""
     terminated: torch.Tensor | np.ndarray
     """`(B,)` 1 where the step truly terminated (no bootstrap), 0 otherwise (truncation too)."""
-    critic_inputs: torch.Tensor | np.ndarray | None = None
-    """`(B, input_dim)` what the critics read at o_t instead of `inputs` (None: `inputs`); an
-    asymmetric actor-critic gives them what the actor cannot know when acting."""
-    next_critic_inputs: torch.Tensor | np.ndarray | None = None
-    """`(B, input_dim)` the critics' inputs at o_{t+1} (None: `next_inputs`)."""
 
 
 def mlp(in_dim: int, out_dim: int, hidden_dim: int, hidden_layers: int) -> nn.Sequential:
@@ -225,17 +218,13 @@ class SAC:
         reward = self._tensor(batch.reward, (n,), "reward")
         next_x = self._tensor(batch.next_inputs, (n, self.input_dim), "next_inputs")
         terminated = self._tensor(batch.terminated, (n,), "terminated")
-        critic_x = x if batch.critic_inputs is None else self._tensor(
-            batch.critic_inputs, (n, self.input_dim), "critic_inputs")
-        next_critic_x = next_x if batch.next_critic_inputs is None else self._tensor(
-            batch.next_critic_inputs, (n, self.input_dim), "next_critic_inputs")
         alpha = self.log_alpha.detach().exp()
 
         with torch.no_grad():
             next_action, next_log_prob = self.actor.sample(next_x, self.generator)
-            next_q = torch.min(*self.critic_target(next_critic_x, next_action))
+            next_q = torch.min(*self.critic_target(next_x, next_action))
             target = reward + cfg.gamma * (1.0 - terminated) * (next_q - alpha * next_log_prob)
-        q1, q2 = self.critic(critic_x, action)
+        q1, q2 = self.critic(x, action)
         critic_loss = 0.5 * (F.mse_loss(q1, target) + F.mse_loss(q2, target))
         self.critic_optim.zero_grad(set_to_none=True)
         critic_loss.backward()
@@ -249,7 +238,7 @@ class SAC:
 
         self.critic.requires_grad_(False)  # the actor's loss moves only the actor
         new_action, log_prob = self.actor.sample(x, self.generator)
-        actor_loss = (alpha * log_prob - torch.min(*self.critic(critic_x, new_action))).mean()
+        actor_loss = (alpha * log_prob - torch.min(*self.critic(x, new_action))).mean()
         self.actor_optim.zero_grad(set_to_none=True)
         actor_loss.backward()
         self.critic.requires_grad_(True)

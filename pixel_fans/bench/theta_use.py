@@ -4,7 +4,7 @@ For each FANS-RL or Oracle run (a run directory, or those inside a folder such a
 `pixel_fans.bench.learning`), the newest checkpoint's critic and actor are evaluated on
 `--samples` transitions drawn from its replay twice: with the θ each step was stored with, and
 with the θ columns of the inputs shuffled across the batch (each state paired with the θ of
-another step; a `--critic-theta held` run's critic reads the held θ it trained on). It prints
+another step). It prints
 the spread of Q over the batch (min of the twin critics), the mean |ΔQ| the shuffle causes, and
 the mean |Δ| of the actor's Gaussian mean (before the tanh). A θ the critic ignores gives |ΔQ|
 near 0; on the wind check the Oracle's Q moves by most of its spread. SAC runs have no θ input
@@ -53,16 +53,10 @@ def theta_use(run_dir: Path, samples: int, seed: int) -> ThetaUse:
     try:
         assert trainer.agent.inputs is not None and trainer.agent.sac is not None
         rng = np.random.default_rng(seed)
-        held = trainer.agent.config.critics_on_held_theta
-        batch = trainer.replay.sample_transitions(samples, rng, held=held)
+        batch = trainer.replay.sample_transitions(samples, rng)
         state = batch["latent_state" if trainer.spec.pixels else "obs"]
-
-        def inputs_with(theta: str) -> torch.Tensor:
-            assert trainer.agent.inputs is not None
-            return torch.as_tensor(trainer.agent.inputs(state, batch.get(f"{theta}theta_s"),
-                                                  batch.get(f"{theta}theta_r"),
-                                                  batch["theta_true"]))
-
+        inputs = torch.as_tensor(trainer.agent.inputs(state, batch.get("theta_s"),
+                                                      batch.get("theta_r"), batch["theta_true"]))
         first_theta = len(trainer.agent.inputs.state_index)
         order = rng.permutation(samples)
 
@@ -71,12 +65,10 @@ def theta_use(run_dir: Path, samples: int, seed: int) -> ThetaUse:
             out[:, first_theta:] = inputs[order, first_theta:]
             return out
 
-        inputs = inputs_with("")
-        critic_inputs = inputs_with("held_") if held else inputs  # what each critic trained on
         action = torch.as_tensor(batch["action"]).float()
         with torch.no_grad():
-            q = torch.min(*trainer.agent.sac.critic(critic_inputs, action))
-            q_other = torch.min(*trainer.agent.sac.critic(shuffled(critic_inputs), action))
+            q = torch.min(*trainer.agent.sac.critic(inputs, action))
+            q_other = torch.min(*trainer.agent.sac.critic(shuffled(inputs), action))
             mean = trainer.agent.sac.actor(inputs)[0]
             mean_other = trainer.agent.sac.actor(shuffled(inputs))[0]
         return ThetaUse(run_dir.name, method, inputs.shape[1] - first_theta, float(q.std()),

@@ -90,11 +90,6 @@ class RunConfig:
     """With overlap_model_updates on the CPU, run the updates in a worker process (its own
     interpreter, so its Python does not wait for acting's and SAC's) rather than a thread; the
     numbers are the same (`agent/update_worker.py`)."""
-    refresh_theta_every: int = 0
-    """Policy steps between re-inferring the θ^s and θ^r of every replay slot (and pixel latent
-    states) with the current FN-VAE, at the next episode end (0: never; Alg. A2 stores them once,
-    when acting). A departure: it keeps what the critic's θ inputs mean in step with the model as
-    it trains on (docs/paper_map.md, departure 17). FANS-RL only: the baselines store no θ."""
     model_lr_decay: float = 1.0
     """Factor on the FN-VAE's learning rates at each episode end of policy learning (1: constant).
     D.4's "decay rate 0.99" does not say per what; 0.99 here is per episode, Alg. A2's outer
@@ -176,13 +171,21 @@ class TrainConfig:
     @classmethod
     def from_json(cls, text: str) -> TrainConfig:
         """A saved config, sectioned or flat (saved before the sections existed); a
-        `ValueError` for a run whose FN-VAE sized θ by the task's true factors (saved before θ
-        sizes were configuration), which this version cannot rebuild."""
+        `ValueError` for a run this version cannot rebuild: one whose FN-VAE sized θ by the
+        task's true factors (saved before θ sizes were configuration), or one that set a
+        `REMOVED` setting."""
         values = json.loads(text)
         if not isinstance(values, dict):
             raise ValueError("not a pixel_fans config (not a JSON object)")
         if not isinstance(values.get("run"), dict):
             return from_flat(values)
+        for path, kept in REMOVED.items():
+            section, name = path.split(".")
+            saved = values.get(section)
+            value = saved.get(name, kept) if isinstance(saved, dict) else kept
+            if value != kept:
+                raise ValueError(f"this run was trained with {path} = {value!r}, a setting this "
+                                 "version no longer has; use it with the version that trained it")
         return _build(cls, values)
 
 
@@ -215,6 +218,15 @@ SWITCHES: dict[str, tuple[str, Any]] = {
     "no_rerun": ("run.rerun", False),
 }
 """The ablation and output switches (`--no-masks`): each sets one path to one value."""
+
+REMOVED: dict[str, Any] = {
+    "run.refresh_theta_every": 0,
+    "policy.standardize_theta": False,
+    "policy.critic_theta": "acting",
+}
+"""Settings of earlier versions that measurably did not help and were removed
+(docs/learning_check.md), with the value this version runs as: a saved config that set
+another cannot be rebuilt."""
 
 
 PRESETS: dict[str, dict[str, Any]] = {

@@ -233,7 +233,7 @@ class Trainer:
                     self.replay.add(obs, action, reward, is_first=first, terminated=terminated,
                                     truncated=truncated, **stored)
                 previous_action, previous_reward = action, reward
-        self.agent.start_policy(np.stack(states), np.stack(truths), self.replay)
+        self.agent.start_policy(np.stack(states), np.stack(truths))
 
     def _stored(self, percept: Percept, info: dict, change: bool) -> dict[str, Any]:
         latent = percept.state if self.spec.pixels else None
@@ -344,11 +344,6 @@ class Trainer:
             obs, info, percept, change = next_obs, next_info, next_percept, next_change
             first = False
             if done:
-                every = config.run.refresh_theta_every
-                if self.model is not None and every and (
-                        (self.policy_steps - length) // every < self.policy_steps // every):
-                    with times.measure("relabel"):
-                        self.agent.relabel(self.replay)
                 self._end_episode(episode_return, episode_success, length, next_info)
                 if self.agent.updater is not None and config.run.model_lr_decay < 1:
                     self.agent.scale_model_learning_rates(

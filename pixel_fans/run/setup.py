@@ -93,9 +93,9 @@ POSITIVE = ("run.total_steps", "run.init_episodes", "run.init_updates", "run.seq
             "model.mask_tau_start", "model.mask_tau_end", "sac.batch_size", "sac.hidden_dim",
             "sac.hidden_layers", "sac.actor_lr", "sac.critic_lr", "sac.alpha_lr")
 """Config values that only work above 0 (counts, sizes, rates, temperatures)."""
-NON_NEGATIVE = ("run.start_steps", "run.eval_every", "run.threads", "run.refresh_theta_every",
-                "run.model_burn_in", "model.k_rec", "model.k_pred", "model.k_kl",
-                "model.k_kl_theta_s", "model.k_kl_policy", "model.k_sparse", "model.k_smooth",
+NON_NEGATIVE = ("run.start_steps", "run.eval_every", "run.threads", "run.model_burn_in",
+                "model.k_rec", "model.k_pred", "model.k_kl", "model.k_kl_theta_s",
+                "model.k_kl_policy", "model.k_sparse", "model.k_smooth",
                 "model.w_s_s", "model.w_a_s", "model.w_theta_s_s", "model.w_s_r", "model.w_a_r",
                 "model.w_theta_s_theta_s", "model.w_theta_r_theta_r", "model.w_s_o",
                 "model.kl_free_nats", "model.grad_clip_norm", "model.mask_warmup_steps",

@@ -105,6 +105,23 @@ def test_relabelling_with_the_acting_model_reproduces_the_stored_theta(
         np.testing.assert_allclose(replay.stored(key), values, atol=1e-5)
 
 
+def test_relabelling_a_pixel_replay_by_the_model_that_filled_it_changes_nothing(
+        tmp_path: Path) -> None:
+    config = debug_config(tmp_path, task="sawyer_peg", pixels=True)
+    seed_everything(config.run.seed)
+    (tmp_path / "run").mkdir()
+    trainer = Trainer(config, tmp_path / "run", CPU)
+    try:
+        trainer.initialise()
+        keys = ("theta_s", "theta_r", "latent_state")
+        before = {key: trainer.replay.stored(key).copy() for key in keys}
+        trainer.agent.relabel(trainer.replay)
+        for key in keys:
+            np.testing.assert_allclose(trainer.replay.stored(key), before[key], atol=1e-5)
+    finally:
+        trainer.close()
+
+
 def test_a_run_saved_before_theta_sizes_were_config_is_refused_in_one_line(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     config = debug_config(tmp_path, task="half_cheetah_wind_aep", pixels=False, total_steps=60)

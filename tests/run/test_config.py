@@ -71,7 +71,7 @@ def test_a_flag_beside_config_wins_and_run_dir_is_not_carried_over(cheetah_runs:
     ("--mask-warmup-updates", "--model.mask-warmup-steps", "10"),
     ("--total-steps", "--run.total-steps", "99"),
     ("--task", "--env.task", "half_cheetah_wind_aep"),
-    ("--critic-theta", "--policy.critic-theta", "held"),
+    ("--input-clip", "--policy.input-clip", "5"),
 ])
 def test_flat_flags_are_aliases_of_their_paths(flat: str, nested: str, value: str) -> None:
     assert parse_config([flat, value]) == parse_config([nested, value])

@@ -6,14 +6,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 from run_helpers import debug_config, metrics, write_flat_config
 
-from pixel_fans.agent.inputs import PolicyInputs
 from pixel_fans.run.cli import parse_config
-from pixel_fans.run.config import TrainConfig, preset_config, with_values
-from pixel_fans.run.loop import Trainer, restore_trainer
-from pixel_fans.seeding import seed_everything
+from pixel_fans.run.config import REMOVED, TrainConfig, preset_config, with_values
+from pixel_fans.run.loop import restore_trainer
 from pixel_fans.train import main, run
 
 SYMBOLIC = "half_cheetah_wind_aep"
@@ -95,49 +92,33 @@ def test_input_clip_bounds_the_policy_inputs_and_older_runs_stay_unclipped(tmp_p
                                                                        rtol=1e-4)
 
 
-def test_standardize_theta_gives_fans_the_initial_theta_at_unit_scale_and_resumes(
-        tmp_path: Path) -> None:
-    options = dict(task=SYMBOLIC, pixels=False, standardize_theta=True)
-    config = debug_config(tmp_path, "straight", **options)
-    seed_everything(config.run.seed)
-    (tmp_path / "initialised").mkdir()
-    trainer = Trainer(config, tmp_path / "initialised", torch.device("cpu"))
-    try:
-        trainer.initialise()  # the replay holds the initialisation episodes only
-        replay, inputs = trainer.replay, trainer.agent.inputs
-        assert inputs is not None and inputs.inferred_norm is not None
-        theta_s, theta_r = replay.stored("theta_s"), replay.stored("theta_r")
-        given = inputs(replay.stored("obs"), theta_s, theta_r, replay.stored("theta_true"))
-        theta_columns = given[:, len(inputs.state_index):]
-        assert theta_columns.shape[1] == len(inputs.theta_s_index) + len(inputs.theta_r_index) > 0
-        np.testing.assert_allclose(theta_columns.mean(0), 0.0, atol=1e-4)
-        np.testing.assert_allclose(theta_columns.std(0), 1.0, atol=1e-3)
-    finally:
-        trainer.close()
-    run(config)
-    run(debug_config(tmp_path, "halves", **options), stop_after=50)
-    run(with_values(preset_config("debug"), {"resume": str(tmp_path / "halves")}))
-    assert metrics(tmp_path / "halves") == metrics(tmp_path / "straight")
-    run(debug_config(tmp_path, "as_given", task=SYMBOLIC, pixels=False))
-    assert metrics(tmp_path / "as_given") != metrics(tmp_path / "straight")
-    assert not parse_config([]).policy.standardize_theta
-
-
-def test_policy_inputs_saved_before_theta_standardisation_take_theta_as_given(
-        tmp_path: Path) -> None:
+@pytest.mark.parametrize("path, value", [("policy.standardize_theta", True),
+                                         ("policy.critic_theta", "held"),
+                                         ("run.refresh_theta_every", 50)])
+def test_a_run_saved_with_a_removed_setting_resumes_at_its_kept_value_and_is_refused_else(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], path: str, value: object) -> None:
     run(debug_config(tmp_path, task=SYMBOLIC, pixels=False, total_steps=60, eval_every=0))
-    trainer, _ = restore_trainer(tmp_path / "run", "cpu")
-    state = trainer.agent.inputs.state_dict()
-    trainer.close()
-    assert state.pop("inferred_norm") is None
-    inputs = PolicyInputs.from_state(state, input_clip=10.0)
-    theta_s, theta_r = np.full((1, 4), 40.0), np.full((1, 4), -40.0)  # the debug θ sizes
-    given = inputs(inputs.state_norm.loc[None], theta_s, theta_r, np.zeros((1, 1)))
-    n = len(inputs.state_index)
-    expected = np.concatenate([theta_s[:, list(inputs.theta_s_index)],
-                               theta_r[:, list(inputs.theta_r_index)]], axis=1)[0]
-    assert expected.size > 0
-    np.testing.assert_array_equal(given[0, n:], expected)
+    saved = tmp_path / "run" / "config.json"
+    section, name = path.split(".")
+
+    def rewrite(to: object) -> None:  # as the version that had the setting wrote it
+        values = json.loads(saved.read_text())
+        values[section][name] = to
+        saved.write_text(json.dumps(values, indent=2))
+
+    rewrite(REMOVED[path])  # its kept value: the run is what this version trains
+    assert main(["--resume", str(tmp_path / "run"), "--total-steps", "90"]) == 0
+    rewrite(value)
+    def written() -> dict[str, int]:  # the folder lock is taken before the config is read
+        return {p.name: p.stat().st_mtime_ns for p in (tmp_path / "run").rglob("*")
+                if p.name != ".lock"}
+
+    before = written()
+    capsys.readouterr()
+    assert main(["--resume", str(tmp_path / "run"), "--total-steps", "120"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and f"{path} = {value!r}" in lines[0] and "version" in lines[0]
+    assert written() == before
 
 
 @pytest.mark.parametrize("switch", ["no_smoothness", "no_masks", "no_compact", "no_sparsity",
