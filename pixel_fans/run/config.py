@@ -184,8 +184,8 @@ class TrainConfig:
             saved = values.get(section)
             value = saved.get(name, kept) if isinstance(saved, dict) else kept
             if value != kept:
-                raise ValueError(f"this run was trained with {path} = {value!r}, a setting this "
-                                 "version no longer has; use it with the version that trained it")
+                raise ValueError(f"{path} = {value!r} is a setting this version removed "
+                                 "(docs/paper_map.md); use the version that wrote this config")
         return _build(cls, values)
 
 
