@@ -15,6 +15,10 @@ Frames enter as uint8 `(..., k, H, W, 3)` (newest frame last, as the envs give t
 float only here: `frames_to_float` maps them to [-0.5, 0.5] (x / 255 - 0.5) and stacks the k
 frames on the channel axis as `(..., 3k, H, W)` with channel `3·frame + rgb`. The decoder returns
 frames in the same [-0.5, 0.5] units, shaped `(..., k, H, W, 3)`; `frames_to_uint8` maps them back.
+
+Where the feature map is 1×1 (images up to 64 px), the encoder's last convolution and the
+decoder's first transposed convolution are computed as the matrix products they are, with the
+same weights: CPU convolution kernels run these shapes about 4× slower than a matmul.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from dataclasses import dataclass
 
 import torch
 from torch import nn
+from torch.nn import functional as F
 
 FILTERS = (32, 64, 128, 256, 256)
 KERNELS = (5, 3, 3, 3, 4)
@@ -128,7 +133,14 @@ class ConvEncoder(nn.Module):
             )
         lead = frames.shape[:-4]
         x = frames_to_float(frames).reshape(-1, 3 * self.frame_stack, *frames.shape[-3:-1])
-        return self.net(x).reshape(*lead, self.feature_dim)
+        if self.geometry.out_size > 1:
+            return self.net(x).reshape(*lead, self.feature_dim)
+        *hidden, last, activation = self.net
+        for layer in hidden:
+            x = layer(x)
+        assert isinstance(last, nn.Conv2d)  # a valid conv over the whole map: a linear map
+        x = activation(F.linear(x.flatten(1), last.weight.flatten(1), last.bias))
+        return x.reshape(*lead, self.feature_dim)
 
 
 class ConvDecoder(nn.Module):
@@ -168,6 +180,15 @@ class ConvDecoder(nn.Module):
         lead = latent.shape[:-1]
         side = self.geometry.out_size
         x = self.project(latent.reshape(-1, latent.shape[-1]))
-        x = self.net(x.reshape(-1, self.in_channels, side, side))
+        if side > 1:
+            x = self.net(x.reshape(-1, self.in_channels, side, side))
+        else:
+            first, *rest = self.net
+            # from a 1×1 map: a linear map
+            assert isinstance(first, nn.ConvTranspose2d) and first.bias is not None
+            x = x @ first.weight.flatten(1)  # (N, in) @ (in, out·kh·kw)
+            x = x.reshape(-1, *first.weight.shape[1:]) + first.bias[:, None, None]
+            for layer in rest:
+                x = layer(x)
         x = x.reshape(*lead, 3 * self.frame_stack, self.image_size, self.image_size)
         return channels_to_frames(x, self.frame_stack)

@@ -57,11 +57,16 @@ class FactorDynamics(nn.Module):
         self.gaussian = FactoredGaussian(theta_dim, theta_dim, hidden)
 
     def forward(
-        self, theta_prev: torch.Tensor, has_prev: torch.Tensor, mask: torch.Tensor
+        self, theta_prev: torch.Tensor, has_prev: torch.Tensor, mask: torch.Tensor,
+        read: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """theta_prev `(..., p)`, has_prev `(...)` bool, mask `(p, p)` → mean, std `(..., p)`."""
-        mean, std = self.gaussian(theta_prev, mask, has_prev)  # placeholders stay out of x̄
-        flag = has_prev.unsqueeze(-1)
+        """theta_prev `(..., p)`, has_prev `(...)` bool, mask `([...,] p, p)` → mean, std
+        `(..., p)`. read `(...)` bool: the rows whose prior is used (None: all); the networks
+        run only where one is read and a θ_{m-1} exists, the other rows get N(0, I)."""
+        computed = has_prev if read is None else has_prev & read
+        # placeholders stay out of x̄
+        mean, std = self.gaussian(theta_prev, mask, has_prev, None if read is None else computed)
+        flag = computed.unsqueeze(-1)
         return (
             torch.where(flag, mean, torch.zeros_like(mean)),
             torch.where(flag, std, torch.ones_like(std)),
@@ -136,7 +141,9 @@ class ChangeFactors(nn.Module):
         return FactorOutput(held_s, held_r, mean_s, mean_r, step_s, tracks, rows, end), carry
 
     def kl_parts(self, factors: FactorOutput, masks: Masks) -> Gaussians:
-        """(q mean, q std, prior mean, prior std) `(B, T, ·)` for `theta_s`, `theta_r`."""
+        """(q mean, q std, prior mean, prior std) `(B, T, ·)` for `theta_s`, `theta_r`; the prior
+        is computed only on `factors.kl_rows` (N(0, I) elsewhere), the steps whose KL is paid:
+        in segment mode one step per segment, so the 2×512 CF networks run on a few rows."""
         if self.mixed:
             t = factors.tracks["sr"]
             (ms, mr), (ss, sr), (ps, pr) = self._split(t.mean), self._split(t.std), self._split(
@@ -152,6 +159,6 @@ class ChangeFactors(nn.Module):
         out: Gaussians = {}
         for name, (mean, std, prev) in qs.items():
             net, mask = priors[name]
-            prior_mean, prior_std = net(prev, has, mask)
+            prior_mean, prior_std = net(prev, has, mask, factors.kl_rows)
             out[name] = (mean, std, prior_mean, prior_std)
         return out

@@ -55,9 +55,11 @@ class FactoredMLP(nn.Module):
             nn.init.uniform_(weight, -bound, bound)
 
     def forward(
-        self, x: torch.Tensor, mask: torch.Tensor, valid: torch.Tensor | None = None
+        self, x: torch.Tensor, mask: torch.Tensor, valid: torch.Tensor | None = None,
+        track: bool = True,
     ) -> torch.Tensor:
-        """valid `(N,)` bool: rows whose inputs count for the running means (None: all)."""
+        """valid `(N,)` bool: rows whose inputs count for the running means (None: all);
+        track: False leaves the running means where they are."""
         per_row = mask.dim() == 3 and mask.shape[0] == x.shape[0]
         if x.shape[-1] != self.in_dim or mask.shape[-2:] != (self.children_count, self.in_dim) or (
             mask.dim() != 2 and not per_row
@@ -66,7 +68,7 @@ class FactoredMLP(nn.Module):
                 f"FactoredMLP got x {tuple(x.shape)} and mask {tuple(mask.shape)}, expected "
                 f"(N, {self.in_dim}) and ([N,] {self.children_count}, {self.in_dim})"
             )
-        masked = self.inputs(x.unsqueeze(1), mask, valid)  # (N, children, in): i's parents
+        masked = self.inputs(x.unsqueeze(1), mask, valid, track)  # (N, children, in)
         h = F.elu(torch.einsum("nci,cih->nch", masked, self.w1) + self.b1)
         h = F.elu(torch.einsum("nch,chk->nck", h, self.w2) + self.b2)
         return torch.einsum("nch,cho->nco", h, self.w3) + self.b3
@@ -85,16 +87,30 @@ class FactoredGaussian(nn.Module):
         self.net = FactoredMLP(children, in_dim, hidden, 2)
 
     def forward(
-        self, parents: torch.Tensor, mask: torch.Tensor, valid: torch.Tensor | None = None
+        self, parents: torch.Tensor, mask: torch.Tensor, valid: torch.Tensor | None = None,
+        compute: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """valid `(...)` bool: rows whose parents are real values (see `MaskedInput`)."""
+        """valid `(...)` bool: rows whose parents are real values (see `MaskedInput`).
+        compute `(...)` bool: the only rows whose outputs are read (None: all); the networks run
+        on those alone and the others come back as mean 0, std 1. The running means still move
+        over every valid row, as if all had run."""
         lead = parents.shape[:-1]
+        flat = parents.reshape(-1, parents.shape[-1])
         if mask.dim() > 2:
             mask = mask.expand(*lead, *mask.shape[-2:]).reshape(-1, *mask.shape[-2:])
         rows = None if valid is None else valid.expand(lead).reshape(-1)
-        out = self.net(parents.reshape(-1, parents.shape[-1]), mask, rows)
+        if compute is None:
+            out = self.net(flat, mask, rows)
+        else:
+            self.net.inputs.track(flat, rows)
+            index = compute.expand(lead).reshape(-1).nonzero().squeeze(-1)
+            part = self.net(flat[index], mask[index] if mask.dim() > 2 else mask, track=False)
+            out = flat.new_zeros(flat.shape[0], self.children_count, 2)
+            out = out.index_copy(0, index, part)
         mean, raw_std = out[..., 0], out[..., 1]
         std = bounded_log_std(raw_std).exp()
+        if compute is not None:
+            std = torch.where(compute.expand(lead).reshape(-1, 1), std, torch.ones_like(std))
         return mean.reshape(*lead, -1), std.reshape(*lead, -1)
 
 

@@ -19,6 +19,15 @@ def gaussian_nll(x: torch.Tensor, mean: torch.Tensor, std: torch.Tensor | float)
     return 0.5 * ((x - mean) / std_t) ** 2 + torch.log(std_t) + HALF_LOG_2PI
 
 
+def gaussian_nll_sum(x: torch.Tensor, mean: torch.Tensor, std: float, start_dim: int
+                     ) -> torch.Tensor:
+    """Σ over the dims from `start_dim` of −log N(x; mean, std²) for a fixed std: two passes
+    over the elements instead of five (it scores every pixel of the decoded frames)."""
+    squared = (x - mean).square().flatten(start_dim).sum(-1)
+    count = math.prod(x.shape[start_dim:])
+    return squared * (0.5 / std**2) + count * (math.log(std) + HALF_LOG_2PI)
+
+
 def gaussian_kl(
     mean_q: torch.Tensor, std_q: torch.Tensor, mean_p: torch.Tensor, std_p: torch.Tensor
 ) -> torch.Tensor:

@@ -186,15 +186,20 @@ class MaskedInput(nn.Module):
         """valid: bool over x's leading dims, the rows whose values are real inputs (others,
         e.g. the zero stand-in for a missing previous state, stay out of x̄); None: all.
         track: False leaves x̄ where it is (a pass that only scores, like a paired contrast's)."""
-        if track and self.training and bool(self.tracking):
+        if track:
+            self.track(x, valid)
+        # A copy: a later call in the same forward pass moves the buffer in place.
+        return x * mask + (1.0 - mask) * self.mean.clone()
+
+    def track(self, x: torch.Tensor, valid: torch.Tensor | None = None) -> None:
+        """Move x̄ towards the mean of the `valid` rows of x `(..., in)`, as `forward` does."""
+        if self.training and bool(self.tracking):
             with torch.no_grad():
                 rows = x.reshape(-1, x.shape[-1])
                 if valid is not None:
                     rows = rows[valid.reshape(-1)]
                 if rows.shape[0]:
                     self.mean.lerp_(rows.mean(0).to(self.mean), self.momentum)
-        # A copy: a later call in the same forward pass moves the buffer in place.
-        return x * mask + (1.0 - mask) * self.mean.clone()
 
 
 class GraphMasks(nn.Module):

@@ -37,9 +37,17 @@ from collections.abc import Mapping
 
 import torch
 
+from pixel_fans.encoders.cnn import channels_to_frames, frames_to_float
 from pixel_fans.model.batch import valid_actions
 from pixel_fans.model.fnvae import FNVAE
-from pixel_fans.model.losses import gaussian_kl, gaussian_nll, kl_rate, masked_mean, smoothness
+from pixel_fans.model.losses import (
+    gaussian_kl,
+    gaussian_nll,
+    gaussian_nll_sum,
+    kl_rate,
+    masked_mean,
+    smoothness,
+)
 from pixel_fans.model.masks import REWARD_MASKS
 from pixel_fans.model.types import Carry, LossOutput, SequenceOutput
 
@@ -85,16 +93,17 @@ def compute_terms(
                                              out.has_prev_state)
     next_mean, next_std = model.predict_next_state(s[:, :-1], action[:, :-1], theta_s[:, :-1])
     if dims.pixels:
-        target = batch["obs"].to(s.dtype).div(255.0).sub(0.5)
+        # In the decoder's memory layout, so the elementwise terms run over contiguous memory.
+        target = channels_to_frames(frames_to_float(batch["obs"]), dims.frame_stack).to(s.dtype)
         recon = model.decode(s, masks)
-        rec_obs = gaussian_nll(target, recon, cfg.pixel_std).flatten(2).sum(-1)
+        rec_obs = gaussian_nll_sum(target, recon, cfg.pixel_std, 2)
         judge(("s_to_o",), rec_obs.unsqueeze(-1), torch.ones_like(is_first), cfg.k_rec)
         terms["rec_obs"] = rec_obs.mean()
         # Alg. A1 moves the masks G only by rec, KL and sparse terms: prediction sees them fixed.
         s_to_o = masks["s_to_o"].detach()
         s_to_o = s_to_o[:, :-1] if s_to_o.dim() == 4 else s_to_o  # per-step masks: steps 0..T-2
         predicted = model.decode(next_mean, {**masks, "s_to_o": s_to_o})
-        nll = gaussian_nll(target[:, 1:], predicted, cfg.pixel_std).flatten(2).sum(-1)
+        nll = gaussian_nll_sum(target[:, 1:], predicted, cfg.pixel_std, 2)
         terms["pred_obs"] = masked_mean(nll, has_next[:, :-1])
         has = out.has_prev_state.unsqueeze(-1)
         prior_mean = torch.where(has, prior_mean, torch.zeros_like(prior_mean))

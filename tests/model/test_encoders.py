@@ -40,6 +40,33 @@ def test_encoder_decoder_sizes_follow_the_image(size: int) -> None:
     assert [c.kernel_size[0] for c in deconvs] == [4, 3, 3, 3, 5]
 
 
+@pytest.mark.parametrize("size", (16, 32))
+def test_a_one_by_one_map_is_computed_as_the_convolutions_would(size: int) -> None:
+    """Up to 64 px the last encoder layer and the first decoder layer run as matmuls: the same
+    values, and the same gradients on the same weights, as the convolutions."""
+    torch.manual_seed(0)
+    k = 2
+    encoder, decoder = ConvEncoder(k, size), ConvDecoder(7, k, size)
+    frames = torch.randint(0, 256, (3, 2, k, size, size, 3), dtype=torch.uint8)
+    latent = torch.randn(3, 2, 7)
+
+    def through_the_layers() -> tuple[torch.Tensor, torch.Tensor]:
+        x = frames_to_float(frames).reshape(-1, 3 * k, size, size)
+        features = encoder.net(x).reshape(3, 2, -1)
+        maps = decoder.project(latent.reshape(-1, 7)).reshape(-1, decoder.in_channels, 1, 1)
+        return features, channels_to_frames(decoder.net(maps).reshape(3, 2, 3 * k, size, size), k)
+
+    grads = []
+    for outputs in ((encoder(frames), decoder(latent)), through_the_layers()):
+        encoder.zero_grad(), decoder.zero_grad()
+        (outputs[0].square().sum() + outputs[1].square().sum()).backward()
+        grads.append([p.grad.clone() for p in (*encoder.parameters(), *decoder.parameters())])
+        torch.testing.assert_close(outputs[0], through_the_layers()[0], rtol=1e-5, atol=1e-6)
+        torch.testing.assert_close(outputs[1], through_the_layers()[1], rtol=1e-5, atol=1e-6)
+    for fast, slow in zip(*grads, strict=True):
+        torch.testing.assert_close(fast, slow, rtol=1e-4, atol=1e-5)
+
+
 def test_geometry_halves_then_ends_with_a_valid_4x4() -> None:
     assert conv_geometry(64).sizes == (32, 16, 8, 4, 1)
     assert conv_geometry(84).sizes == (42, 21, 11, 6, 3)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import replace
 
@@ -198,6 +199,31 @@ def test_discrete_theta_is_held_between_change_points_and_continuous_moves_each_
     cont = fnvae_loss(model, make_batch(False, steps=6, continuous=True)).output.factors
     assert cont.kl_rows.all()
     assert torch.equal(cont.theta_s, cont.tracks["s"].sample)
+
+
+@pytest.mark.parametrize("continuous", [False, True])
+def test_the_cf_prior_runs_only_where_its_kl_is_paid_and_equals_the_every_row_prior(
+    continuous: bool,
+) -> None:
+    model = make_model(False).train()
+    out = model.observe(make_batch(False, steps=6, continuous=continuous))[0]
+    factors, cf = out.factors, model.change_factors
+    reference = copy.deepcopy(cf)
+    seen: list[int] = []
+    cf.dynamics_s.gaussian.net.register_forward_hook(
+        lambda _module, args, _out: seen.append(args[0].shape[0]))
+    parts = cf.kl_parts(factors, out.masks)["theta_s"]
+    track = factors.tracks["s"]
+    read = factors.kl_rows & track.has_prev
+    assert seen == [int(read.sum())] and 0 < seen[0] < read.numel()
+    every_mean, every_std = reference.dynamics_s(
+        track.prev, track.has_prev, out.masks["theta_s_to_theta_s"])
+    torch.testing.assert_close(parts[2][read], every_mean[read])
+    torch.testing.assert_close(parts[3][read], every_std[read])
+    assert (parts[2][~read] == 0).all() and (parts[3][~read] == 1).all()
+    # x̄ of the blocked θ_{m-1} parents moves over every row with a θ_{m-1}, as before
+    torch.testing.assert_close(cf.dynamics_s.gaussian.net.inputs.mean,
+                               reference.dynamics_s.gaussian.net.inputs.mean)
 
 
 def test_mixed_encoder_is_one_inference_network() -> None:
