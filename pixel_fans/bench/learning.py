@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import time
 from collections.abc import Callable
@@ -48,11 +49,13 @@ def mean_eval_return(run_dir: Path) -> float:
     return statistics.mean(by_step.values())
 
 
-def learning_run(run_dir: Path, argv: list[str], steps: int) -> tuple[float, bool]:
+def learning_run(run_dir: Path, argv: list[str], steps: int, workers: int = 1
+                 ) -> tuple[float, bool]:
     """`run.jobs.train_run` of `steps` policy steps into `run_dir` with the train flags `argv`
-    (output appended to RUN_DIR.log): its final return, and whether this call trained (False:
-    a finished run was read)."""
-    trained = train_run(run_dir, argv, steps, run_dir.parent / f"{run_dir.name}.log")
+    (output appended to RUN_DIR.log), one of `workers` at a time, which share the cores: its
+    final return, and whether this call trained (False: a finished run was read)."""
+    cores = max((os.cpu_count() or 1) // workers, 1)
+    trained = train_run(run_dir, argv, steps, run_dir.parent / f"{run_dir.name}.log", cores)
     value = final_return(run_dir)
     assert value is not None  # train_run checked that it finished
     return value, trained
@@ -122,7 +125,7 @@ def train(job: tuple[str, int], args: argparse.Namespace) -> tuple[float, bool]:
         "--task", args.task, "--symbolic",
         "--method", method, "--seed", str(seed), "--preset", args.preset,
         "--total-steps", str(args.steps), "--run-dir", str(run_dir), "--no-rerun",
-        "--eval-episodes", str(args.eval_episodes), *args.extra], args.steps)
+        "--eval-episodes", str(args.eval_episodes), *args.extra], args.steps, args.workers)
 
 
 def main() -> None:

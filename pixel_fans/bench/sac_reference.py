@@ -76,7 +76,7 @@ def train(job: tuple[str, int], args: argparse.Namespace) -> tuple[float, bool]:
             "--total-steps", str(args.steps),
             "--init-episodes", str(args.random_steps // args.episode_length),
             "--start-steps", "0", "--eval-every", "0", "--eval-episodes", str(args.eval_episodes),
-            "--run-dir", str(run_dir), "--no-rerun"], args.steps)
+            "--run-dir", str(run_dir), "--no-rerun"], args.steps, args.workers)
     log = out / f"{name}.log"
     finished = _sb3_result(log)
     if finished is not None:

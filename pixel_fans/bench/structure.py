@@ -98,7 +98,7 @@ def score_process(size: str, process_seed: int, argv: tuple[str, ...]) -> Proces
     with tempfile.TemporaryDirectory(prefix="pixel_fans_structure_") as folder:
         config = parse_config(["--task", "generated_fnmdp", "--task-options", options,
                                "--symbolic", "--method", "fans", "--no-rerun",
-                               "--run-dir", folder, *argv])
+                               "--run-dir", folder, "--run.init-threads", "1", *argv])
         seed_everything(config.run.seed)
         trainer = Trainer(config, Path(folder), torch.device("cpu"))
         try:

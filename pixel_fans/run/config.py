@@ -112,6 +112,10 @@ class RunConfig:
     threads: int = 1
     """torch CPU threads (0: torch's default). One avoids oversubscribing the cores that the
     simulator and software renderer also use (docs/implementation.md)."""
+    init_threads: int = 0
+    """torch CPU threads while the FN-VAE fits the random episodes, when no simulator or renderer
+    runs beside it (0: torch's default: one per core, or OMP_NUM_THREADS, which Ray sets to a
+    sweep run's CPUs); policy learning goes back to `threads`."""
     run_dir: str | None = None
     """Where the run writes config, metrics, checkpoints, graph and recording (default:
     runs/TASK-METHOD-SEED)."""
@@ -512,7 +516,8 @@ def is_optional(annotation: Any) -> bool:
             and type(None) in typing.get_args(annotation))
 
 
-NOT_HASHED = ("run.total_steps", "run.device", "run.threads", "run.rerun_spawn",
+NOT_HASHED = ("run.total_steps", "run.device", "run.threads", "run.init_threads",
+              "run.rerun_spawn",
               "run.rerun_connect", "env.env_module", "run.run_dir", "run.resume")
 """What a resumed run may be given (its budget, where and how it runs, the module that registers
 its gym id) and the folder's path: left out of `config_hash`."""

@@ -8,6 +8,7 @@ finished nor lose what was interrupted. `train_run` is that rule, in one place.
 from __future__ import annotations
 
 import ctypes
+import os
 import signal
 import subprocess
 import sys
@@ -41,10 +42,14 @@ def _end_with_parent() -> None:
         libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
 
 
-def train_run(run_dir: Path, argv: list[str], steps: int, log: Path) -> bool:
+def train_run(run_dir: Path, argv: list[str], steps: int, log: Path,
+              cores: int | None = None) -> bool:
     """Bring `run_dir` to a finished run of `steps` policy steps: nothing to do if it is one,
     `--resume` (with `--total-steps steps`) if it holds a checkpoint, else a new run with the
     train flags `argv` (which name `run_dir`). The process's output is appended to `log`.
+    cores: the CPU cores the job may use, where several run at once: its process gets
+    OMP_NUM_THREADS=cores, torch's default thread count, which the model initialisation takes
+    (`--run.init-threads 0`; None: the environment's, e.g. Ray's for a sweep's run).
 
     Returns whether this call trained (False: the finished run was only read); raises
     `RuntimeError` where the run holds more steps than asked or the process failed. On
@@ -62,8 +67,10 @@ def train_run(run_dir: Path, argv: list[str], steps: int, log: Path) -> bool:
         command = [*TRAIN, "--resume", str(run_dir), "--total-steps", str(steps)]
     log.parent.mkdir(parents=True, exist_ok=True)
     with open(log, "a") as handle:
+        environment = None if cores is None else {**os.environ, "OMP_NUM_THREADS": str(cores)}
         process = subprocess.Popen(command, stdout=handle, stderr=subprocess.STDOUT,
-                                   stdin=subprocess.DEVNULL, preexec_fn=_end_with_parent)
+                                   stdin=subprocess.DEVNULL, preexec_fn=_end_with_parent,
+                                   env=environment)
         try:
             while process.poll() is None:  # polled: an interrupt is taken within 0.2 s
                 time.sleep(0.2)

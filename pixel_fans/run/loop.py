@@ -58,7 +58,13 @@ from pixel_fans.run.lock import RunFolderBusy, RunFolderLock
 from pixel_fans.run.logger import RunLogger, SinkFactory, combined
 from pixel_fans.run.progress import GoalDistances, PhaseProgress
 from pixel_fans.run.provenance import record_provenance
-from pixel_fans.run.restore import foreign_check, load_config, misfit_error, set_threads
+from pixel_fans.run.restore import (
+    foreign_check,
+    load_config,
+    misfit_error,
+    set_threads,
+    threads_for,
+)
 from pixel_fans.run.setup import (
     UsageError,
     check_fits,
@@ -196,16 +202,17 @@ class Trainer:
         self.model.fit_normalization(to_model_batch(sample, self.device))
         relabel_every = max(config.run.init_updates // RELABELS, 1)
         progress = self._phase("model initialisation", config.run.init_updates, "updates")
-        for update in range(config.run.init_updates):
-            self.model.anneal(update)
-            if update % relabel_every == 0:
-                self.agent.sync_acting_model()  # relabelling reads the model acting reads
-                self.agent.relabel(scratch)
-            values = self._model_update(scratch)
-            if (update + 1) % max(config.run.init_updates // 5, 1) == 0:
-                self._log({f"init/{key}": value for key, value in values.items()})
-            progress.advance()
-            _stop_initialisation(stop, "fitting the model")
+        with threads_for(config.run.init_threads):  # nothing else runs beside the model here
+            for update in range(config.run.init_updates):
+                self.model.anneal(update)
+                if update % relabel_every == 0:
+                    self.agent.sync_acting_model()  # relabelling reads the model acting reads
+                    self.agent.relabel(scratch)
+                values = self._model_update(scratch)
+                if (update + 1) % max(config.run.init_updates // 5, 1) == 0:
+                    self._log({f"init/{key}": value for key, value in values.items()})
+                progress.advance()
+                _stop_initialisation(stop, "fitting the model")
         progress.close()
         self.model.freeze_graph()
         self.agent.sync_acting_model()

@@ -9,7 +9,8 @@ rollout of one checkpoint repeats exactly. `run.loop.restore_trainer` rebuilds t
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import contextlib
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -98,9 +99,25 @@ def load(run_dir: Path | str, device: str = "auto") -> LoadedRun:
     return LoadedRun(agent, spec, config, checkpoint)
 
 
+DEFAULT_THREADS = torch.get_num_threads()
+"""torch's own thread count in this process, read before any run sets one."""
+
+
 def set_threads(config: TrainConfig) -> None:
     if config.run.threads > 0:
         torch.set_num_threads(config.run.threads)
+
+
+@contextlib.contextmanager
+def threads_for(count: int) -> Iterator[None]:
+    """torch runs on `count` CPU threads inside the block (0: `DEFAULT_THREADS`), then on as
+    many as before."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(count or DEFAULT_THREADS)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 def misfit_error(run_dir: Path, checkpoint: Path, error: Exception) -> RunDirError:

@@ -93,7 +93,8 @@ POSITIVE = ("run.total_steps", "run.init_episodes", "run.init_updates", "run.seq
             "model.mask_tau_start", "model.mask_tau_end", "sac.batch_size", "sac.hidden_dim",
             "sac.hidden_layers", "sac.actor_lr", "sac.critic_lr", "sac.alpha_lr")
 """Config values that only work above 0 (counts, sizes, rates, temperatures)."""
-NON_NEGATIVE = ("run.start_steps", "run.eval_every", "run.threads", "run.model_burn_in",
+NON_NEGATIVE = ("run.start_steps", "run.eval_every", "run.threads", "run.init_threads",
+                "run.model_burn_in",
                 "model.k_rec", "model.k_pred", "model.k_kl", "model.k_kl_theta_s",
                 "model.k_kl_policy", "model.k_sparse", "model.k_smooth",
                 "model.w_s_s", "model.w_a_s", "model.w_theta_s_s", "model.w_s_r", "model.w_a_r",
@@ -122,9 +123,11 @@ def check_values(config: TrainConfig, pixels: bool) -> None:
     if not 0 <= config.run.seed <= MAX_SEED:
         raise UsageError(f"--seed {config.run.seed}: give a seed from 0 to {MAX_SEED}")
     cores = os.cpu_count() or 1
-    if config.run.threads > MAX_THREADS_PER_CORE * cores:
-        raise UsageError(f"--threads {config.run.threads}: this machine has {cores} cores; give "
-                         f"at most {MAX_THREADS_PER_CORE * cores} (0: torch's default)")
+    for path in ("run.threads", "run.init_threads"):
+        if get_path(config, path) > MAX_THREADS_PER_CORE * cores:
+            raise UsageError(f"{flag(path)} {get_path(config, path)}: this machine has {cores} "
+                             f"cores; give at most {MAX_THREADS_PER_CORE * cores} (0: torch's "
+                             "default)")
     for path in POSITIVE:
         value = get_path(config, path)
         if not value > 0:

@@ -76,6 +76,8 @@ CASES: dict[str, Case] = {
     "seed_huge": Case(("--task", SYMBOLIC, "--seed", str(2**70)), ("give a seed from 0 to",)),
     "threads_huge": Case(("--task", SYMBOLIC, "--threads", "100000"),
                          ("--threads 100000: this machine has",)),
+    "init_threads_huge": Case(("--task", SYMBOLIC, "--run.init-threads", "100000"),
+                              ("--init-threads 100000: this machine has",)),
     "replay_too_big": Case(("--task", SYMBOLIC, "--replay-size", str(10**12)),
                            ("does not fit in memory", "lower --replay-size")),
     "image_too_big": Case(("--task", "half_cheetah_wind_aep", "--pixels", "--image-size",

@@ -6,11 +6,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 from run_helpers import debug_config, metrics, write_flat_config
 
 from pixel_fans.run.cli import parse_config
 from pixel_fans.run.config import REMOVED, TrainConfig, preset_config, with_values
 from pixel_fans.run.loop import restore_trainer
+from pixel_fans.run.restore import DEFAULT_THREADS, threads_for
 from pixel_fans.train import main, run
 
 SYMBOLIC = "half_cheetah_wind_aep"
@@ -152,6 +154,28 @@ def test_same_seed_same_metrics(tmp_path: Path) -> None:
     run(debug_config(tmp_path, "a", task=SYMBOLIC, pixels=False))
     run(debug_config(tmp_path, "b", task=SYMBOLIC, pixels=False))
     assert metrics(tmp_path / "a") == metrics(tmp_path / "b")
+
+
+@pytest.mark.parametrize("pixels", [False, True])
+def test_an_initialisation_on_two_threads_repeats_and_policy_learning_gets_its_own_threads(
+        tmp_path: Path, pixels: bool) -> None:
+    torch.set_num_threads(1)
+    for name in ("a", "b"):
+        run(debug_config(tmp_path, name, task=SYMBOLIC, pixels=pixels, init_threads=2,
+                         threads=1, total_steps=60))
+        assert torch.get_num_threads() == 1
+    assert metrics(tmp_path / "a") == metrics(tmp_path / "b")
+
+
+def test_threads_for_sets_torch_threads_in_its_block_and_restores_them() -> None:
+    torch.set_num_threads(1)
+    with pytest.raises(RuntimeError), threads_for(2):
+        assert torch.get_num_threads() == 2
+        raise RuntimeError("inside")
+    assert torch.get_num_threads() == 1
+    with threads_for(0):
+        assert torch.get_num_threads() == DEFAULT_THREADS
+    assert torch.get_num_threads() == 1
 
 
 @pytest.mark.parametrize("overlap", [False, True])
