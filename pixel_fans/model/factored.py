@@ -105,8 +105,7 @@ class FactoredGaussian(nn.Module):
             self.net.inputs.track(flat, rows)
             index = compute.expand(lead).reshape(-1).nonzero().squeeze(-1)
             part = self.net(flat[index], mask[index] if mask.dim() > 2 else mask, track=False)
-            out = flat.new_zeros(flat.shape[0], self.children_count, 2)
-            out = out.index_copy(0, index, part)
+            out = part.new_zeros(flat.shape[0], self.children_count, 2).index_copy(0, index, part)
         mean, raw_std = out[..., 0], out[..., 1]
         std = bounded_log_std(raw_std).exp()
         if compute is not None:
