@@ -64,13 +64,7 @@ class FactorDynamics(nn.Module):
         `(..., p)`. read `(...)` bool: the rows whose prior is used (None: all); the networks
         run only where one is read and a θ_{m-1} exists, the other rows get N(0, I)."""
         computed = has_prev if read is None else has_prev & read
-        # placeholders stay out of x̄
-        mean, std = self.gaussian(theta_prev, mask, has_prev, None if read is None else computed)
-        flag = computed.unsqueeze(-1)
-        return (
-            torch.where(flag, mean, torch.zeros_like(mean)),
-            torch.where(flag, std, torch.ones_like(std)),
-        )
+        return self.gaussian(theta_prev, mask, has_prev, computed)  # placeholders stay out of x̄
 
 
 class ChangeFactors(nn.Module):
