@@ -100,17 +100,21 @@ class FactoredGaussian(nn.Module):
             mask = mask.expand(*lead, *mask.shape[-2:]).reshape(-1, *mask.shape[-2:])
         rows = None if valid is None else valid.expand(lead).reshape(-1)
         if compute is None:
-            out = self.net(flat, mask, rows)
+            mean, std = _mean_std(self.net(flat, mask, rows))
         else:
             self.net.inputs.track(flat, rows)
             index = compute.expand(lead).reshape(-1).nonzero().squeeze(-1)
             part = self.net(flat[index], mask[index] if mask.dim() > 2 else mask, track=False)
-            out = part.new_zeros(flat.shape[0], self.children_count, 2).index_copy(0, index, part)
-        mean, raw_std = out[..., 0], out[..., 1]
-        std = bounded_log_std(raw_std).exp()
-        if compute is not None:
-            std = torch.where(compute.expand(lead).reshape(-1, 1), std, torch.ones_like(std))
+            part_mean, part_std = _mean_std(part)
+            shape = (flat.shape[0], self.children_count)
+            mean = part_mean.new_zeros(shape).index_copy(0, index, part_mean)
+            std = part_std.new_ones(shape).index_copy(0, index, part_std)
         return mean.reshape(*lead, -1), std.reshape(*lead, -1)
+
+
+def _mean_std(out: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """A factored head's `(N, children, 2)` output → mean, bounded std, each `(N, children)`."""
+    return out[..., 0], bounded_log_std(out[..., 1]).exp()
 
 
 class FactoredDynamics(nn.Module):
