@@ -25,7 +25,13 @@ def test_the_readme_shows_the_committed_reports() -> None:
     assert readme_results.rewritten(readme, readme_results.readme_block()) == readme
 
 
-@pytest.mark.parametrize("folder", readme_results.REPORTS)
+COMMITTED_REPORTS = sorted({*readme_results.REPORTS,
+                            *(str(path.parent.relative_to(ROOT))
+                              for path in (ROOT / "docs" / "results").glob(f"*/{REPORT}"))})
+"""The README's reports and every other report committed under docs/results."""
+
+
+@pytest.mark.parametrize("folder", COMMITTED_REPORTS)
 def test_a_committed_report_is_regenerated_byte_for_byte(folder: str, tmp_path: Path,
                                                          monkeypatch: pytest.MonkeyPatch) -> None:
     committed = ROOT / folder / REPORT
