@@ -64,13 +64,20 @@ class TaskRow:
 
     @property
     def oracle_leads(self) -> bool:
-        """Whether the Oracle's mean beats SAC's: only then does the normalised score have a
-        scale (an Oracle level with SAC would divide by about nothing)."""
-        return self.mean(ORACLE) > self.mean(SAC)
+        """Whether the Oracle's mean beats SAC's by more than the standard error of the
+        difference: only then does the normalised score have a scale (a lead within the seeds'
+        noise would divide by about nothing, and its sign by chance). False with fewer than
+        two seeds of either, where there is no standard error."""
+        oracle, sac = self.returns.get(ORACLE, {}), self.returns.get(SAC, {})
+        if len(oracle) < 2 or len(sac) < 2:
+            return False
+        standard_error = math.sqrt(self.std(ORACLE) ** 2 / len(oracle)
+                                   + self.std(SAC) ** 2 / len(sac))
+        return self.mean(ORACLE) - self.mean(SAC) > standard_error
 
     def normalised(self, method: str) -> float:
-        """(method − SAC) / (Oracle − SAC) of the means; nan without both or where the Oracle
-        does not lead SAC."""
+        """(method − SAC) / (Oracle − SAC) of the means; nan where the Oracle does not lead SAC
+        (`oracle_leads`)."""
         if not self.oracle_leads:
             return math.nan
         return (self.mean(method) - self.mean(SAC)) / (self.mean(ORACLE) - self.mean(SAC))

@@ -156,14 +156,15 @@ def write_report(folders: Sequence[Path], out: Path, title: str, command: str) -
         "Per-run values: [final_returns.csv](final_returns.csv).", "",
         "## Final return", "",
         "Mean ± std over seeds of each run's final evaluation return. Normalised: (FANS-RL − "
-        "SAC) / (Oracle − SAC) of the means, where the Oracle leads SAC (else –: knowing θ "
-        "gave no edge at this budget, and the score has no scale). p: the one-sided Wilcoxon "
+        "SAC) / (Oracle − SAC) of the means, where the Oracle leads SAC by more than the standard "
+        "error of the difference (else –: knowing θ gave no edge that the seeds can tell at this "
+        "budget, and the score has no scale). p: the one-sided Wilcoxon "
         "signed-rank test that FANS-RL beats that method, paired by seed (• below 5%, as in "
         "Table A1). The paper's values (Table A1, 10 runs, its budgets) are on its own scale: "
         "this project's episode lengths and budgets differ (docs/returns.md).", "",
         *table, "",
         "## Across tasks (rliable)", "",
-        "Normalised scores pooled over the tasks where the Oracle leads SAC "
+        "Normalised scores pooled over the tasks that have one "
         f"(interquartile mean), and the probability that a FANS-RL run beats a run of the "
         f"method on the same task; 95% stratified-bootstrap intervals ({BOOTSTRAP_REPS:,} "
         "replications, seeded).", "",

@@ -86,8 +86,12 @@ def test_wilcoxon_and_the_normalised_score() -> None:
     assert row.normalised("fans") == pytest.approx((-48 + 102) / (-20 + 102))
     row.returns["sac"] = {0: -100.0}
     assert math.isnan(wilcoxon_greater(row, "fans", "sac"))  # one pair decides nothing
-    row.returns["oracle"] = {seed: -101.0 for seed in range(5)}  # no better than SAC
+    assert math.isnan(row.normalised("fans"))  # one SAC seed: no standard error, no scale
+    row.returns["sac"] = {seed: -100.0 - 5 * seed for seed in range(5)}  # mean −110, s.e. 3.5
+    row.returns["oracle"] = {seed: -107.0 for seed in range(5)}  # ahead by 3: within noise
     assert math.isnan(row.normalised("fans"))  # the score has no scale
+    row.returns["oracle"] = {seed: -106.0 for seed in range(5)}  # ahead by 4: past one s.e.
+    assert row.normalised("fans") == pytest.approx((-48 + 110) / (-106 + 110))
 
 
 def test_a_grid_point_is_a_run_named_by_its_values(tmp_path: Path) -> None:
