@@ -87,6 +87,9 @@ def test_wilcoxon_and_the_normalised_score() -> None:
     row.returns["sac"] = {0: -100.0}
     assert math.isnan(wilcoxon_greater(row, "fans", "sac"))  # one pair decides nothing
     assert math.isnan(row.normalised("fans"))  # one SAC seed: no standard error, no scale
+    row.returns["oracle"] = {seed: -101.0 - seed for seed in range(5)}
+    row.returns["sac"] = {seed: -100.0 - seed for seed in range(5)}  # no better than SAC
+    assert math.isnan(row.normalised("fans"))
     row.returns["sac"] = {seed: -100.0 - 5 * seed for seed in range(5)}  # mean −110, s.e. 3.5
     row.returns["oracle"] = {seed: -107.0 for seed in range(5)}  # ahead by 3: within noise
     assert math.isnan(row.normalised("fans"))  # the score has no scale
