@@ -31,9 +31,11 @@ def readme_block(root: Path = ROOT) -> str:
         table = (root / folder / "summary.md").read_text().strip()
         parts.append(f"{table}\n\nFrom [{folder}/report.md]({folder}/report.md) (Wilcoxon "
                      "tests, rliable aggregates, adaptation latency, curves).")
-    table = (root / STRUCTURE / "summary.md").read_text().strip()
-    parts.append(f"{table}\n\nPer process: [{STRUCTURE}/report.txt]({STRUCTURE}/report.txt); "
-                 "the reading: `docs/structure.md`.")
+    # The links join the structure summary's lead-in (which ends with the colon that opens its
+    # table), a line shorter than a paragraph of their own.
+    lead_in, table = (root / STRUCTURE / "summary.md").read_text().strip().split("\n\n", 1)
+    parts.append(f"{lead_in.removesuffix(':')}; per process in [{STRUCTURE}/report.txt]"
+                 f"({STRUCTURE}/report.txt), read in `docs/structure.md`:\n\n{table}")
     return "\n\n".join(parts)
 
 
