@@ -16,13 +16,17 @@ last `episode_length` steps (100, the option's default).
 `info["target_speed"]` always holds the target in force.
 
 Reward (velocity tracking, not pybullet's distance reward), with v̄ = Δ(base position) / Δt over
-the env step (Δt = 0.02 s) and E the motor energy Σ |τ · q̇| dt of the step (J):
+the env step (Δt = 0.02 s), E the motor energy Σ |τ · q̇| dt of the step (J) and b the
+`alive_bonus` option (1 by default):
 
-    r = −|v̄_x − v_target| − 0.005 E − 0.1 |v̄_y| − 0.1 |v̄_z|
+    r = b − |v̄_x − v_target| − 0.005 E − 0.1 |v̄_y| − 0.1 |v̄_z|
 
 (pybullet's energy weight; the drift and shake terms are small). Episodes are 100 steps (2 s)
 and truncate there; they terminate earlier when the robot falls (pybullet's test: the base's up
-axis more than acos(0.85) ≈ 32° from vertical, or the base below 0.13 m).
+axis more than acos(0.85) ≈ 32° from vertical, or the base below 0.13 m). The bonus, like
+gymnasium's `healthy_reward`, makes a step upright worth more than the zero after a fall:
+with b = 0 every step pays ≤ 0 and a fall ends the losses, which FANS-RL learned on
+`mass_cont` (docs/returns.md).
 
 Simulation: pybullet's accurate-motor settings, 0.002 s physics step with 60 solver
 iterations, and 10 physics steps per env step (control at 50 Hz; pybullet's env uses 5, which
@@ -79,6 +83,7 @@ ACTION_REPEAT = 10
 SOLVER_ITERATIONS = 60
 SETTLE_SUBSTEPS = 100
 GRAVITY = -10.0
+ALIVE_BONUS = 1.0
 ENERGY_WEIGHT = 0.005
 DRIFT_WEIGHT = 0.1
 SHAKE_WEIGHT = 0.1
@@ -147,6 +152,7 @@ class MinitaurTask(NonStationaryEnv):
         fast_render: bool = True,
         target_speed: float = DEFAULT_TARGET_SPEED,
         episode_length: int = EPISODE_LENGTH,
+        alive_bonus: float = ALIVE_BONUS,
         render_mode: str | None = "rgb_array",
     ) -> None:
         schedule, theta_s, theta_r = minitaur_schedules(variant)
@@ -160,6 +166,7 @@ class MinitaurTask(NonStationaryEnv):
         self.camera = camera
         self.fast_render = fast_render
         self.fixed_target_speed = float(target_speed)
+        self.alive_bonus = float(alive_bonus)
         action_space = gym.spaces.Box(-1.0, 1.0, (NUM_MOTORS,), np.float32)
         super().__init__(
             schedules=(schedule,), theta_s_names=theta_s, theta_r_names=theta_r,
@@ -215,8 +222,8 @@ class MinitaurTask(NonStationaryEnv):
         v_x, v_y, v_z = self._base_velocity
         target = self.target_speed()
         reward = (
-            -abs(v_x - target) - ENERGY_WEIGHT * energy - DRIFT_WEIGHT * abs(v_y)
-            - SHAKE_WEIGHT * abs(v_z)
+            self.alive_bonus - abs(v_x - target) - ENERGY_WEIGHT * energy
+            - DRIFT_WEIGHT * abs(v_y) - SHAKE_WEIGHT * abs(v_z)
         )
         self._fallen = self.robot.is_fallen()
         info = {"target_speed": target, "forward_velocity": float(v_x), "energy": energy,

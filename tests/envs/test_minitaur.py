@@ -11,6 +11,7 @@ from gymnasium.utils.env_checker import check_env
 
 from pixel_fans.envs import make_env
 from pixel_fans.envs.minitaur import (
+    ALIVE_BONUS,
     DRIFT_WEIGHT,
     ENERGY_WEIGHT,
     SHAKE_WEIGHT,
@@ -122,7 +123,7 @@ def test_across_episode_mass_and_target_speed(envs) -> None:
             assert simulator_mass(env) == pytest.approx(nominal_mass(env) * mass)
             v_x, v_y, v_z = obs[-3:]
             assert info["forward_velocity"] == pytest.approx(v_x, abs=1e-5)
-            expected = (-abs(v_x - speed) - ENERGY_WEIGHT * info["energy"]
+            expected = (ALIVE_BONUS - abs(v_x - speed) - ENERGY_WEIGHT * info["energy"]
                         - DRIFT_WEIGHT * abs(v_y) - SHAKE_WEIGHT * abs(v_z))
             assert reward == pytest.approx(expected, abs=1e-5)
         _, info = env.reset()
@@ -207,6 +208,19 @@ def test_fall_terminates_and_time_limit_truncates(envs) -> None:
         _, _, terminated, truncated, info = env.step(np.zeros(8))
         assert not terminated, f"standing still fell at step {step}"
         assert truncated == (step == 100)
+
+
+def test_a_step_upright_pays_more_than_the_zero_after_a_fall(envs) -> None:
+    """A fall ends the episode, so a step upright must pay more than nothing: with the bonus off
+    every step pays at most 0 and falling at once is the best return there is."""
+    def standing_rewards(**options) -> np.ndarray:
+        env, _ = envs("mass_cont", **options)
+        env.reset(seed=0)
+        return np.array([env.step(np.zeros(8))[1] for _ in range(100)])
+
+    assert ALIVE_BONUS == 1.0
+    assert (standing_rewards() > 0).all()
+    assert (standing_rewards(alive_bonus=0.0) <= 0).all()
 
 
 def test_bad_arguments_are_named() -> None:

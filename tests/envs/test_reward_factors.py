@@ -65,7 +65,8 @@ def test_minitaur_rewards_read_motion_energy_and_theta_r_only(task: str) -> None
         target = held.get("target_speed", 0.3)
         assert info["target_speed"] == pytest.approx(target)
         v_x, v_y, v_z = obs[-3:]
-        stated = -abs(v_x - target) - 0.005 * info["energy"] - 0.1 * abs(v_y) - 0.1 * abs(v_z)
+        stated = (1.0 - abs(v_x - target) - 0.005 * info["energy"] - 0.1 * abs(v_y)
+                  - 0.1 * abs(v_z))
         assert reward == pytest.approx(float(stated), abs=1e-5)
 
 
